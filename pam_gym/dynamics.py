@@ -1,0 +1,132 @@
+"""The plant as one system (eq 16) and its fixed-step integrator.
+
+State ``[x, v, P, u_spool]``: contraction (m), contraction rate (m/s), absolute chamber
+pressure (Pa) and the valve spool's opening expressed as the command it realises (V).
+
+Integrator: classical RK4 with the valve command held (zero-order hold) over each
+control period, split into ``n_sub`` equal sub-steps, the pressure clamped to
+[Patm, Ps] after each sub-step (MODEL.md section 1). Why RK4 and 0.5 ms: the plant is
+stiff in its mechanical mode (eigenvalue about -3173 1/s at mid-stroke, up to about -4050
+1/s at supply pressure), which caps the stable RK4 step at 0.69 ms over the workspace, so
+RK4 at 1 ms diverges; two 0.5 ms sub-steps per 1 ms sample are stable everywhere and
+match a tight LSODA solution to a few nm and well under 1 Pa (tests/test_integrator.py).
+The spool's first-order lag is integrated exactly: within a sub-step of length h the
+spool is u_cmd + (u0 - u_cmd) exp(-t / tau), evaluated at the RK4 stage times.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from pam_gym._index import K, PATM, PS
+from pam_gym.chamber import pressure_rate
+from pam_gym.muscle import acceleration, force_area
+
+__all__ = [
+    "MAX_SUBSTEP_S",
+    "derivative",
+    "rhs",
+    "advance",
+    "advance_batch",
+    "equilibrium_pressure",
+    "substeps_for",
+]
+
+#: Longest integration sub-step, s: below RK4's 0.69 ms stability limit with margin.
+MAX_SUBSTEP_S = 0.5e-3
+
+
+@njit(cache=True)
+def derivative(x: float, v: float, pressure: float, u: float, p: np.ndarray):
+    """Right-hand side of eq 16: (dx/dt m/s, dv/dt m/s^2, dP/dt Pa/s).
+
+    :param x: contraction, m. :param v: contraction rate, m/s.
+    :param pressure: absolute chamber pressure, Pa. :param u: valve opening, V.
+    """
+    return v, acceleration(x, v, pressure, p), pressure_rate(x, v, pressure, u, p)
+
+
+def rhs(y: np.ndarray, u_cmd: float, p: np.ndarray, spool_tau_s: float = 0.0) -> np.ndarray:
+    """Continuous right-hand side for ``scipy.integrate.solve_ivp`` (the reference solver).
+
+    :param y: state [x m, v m/s, P Pa, u_spool V].
+    :param u_cmd: valve command held constant, V.
+    :param p: packed parameters.
+    :param spool_tau_s: spool time constant, s; 0 for no lag (the spool is the command).
+    :return: d/dt of the state.
+    """
+    u = u_cmd if spool_tau_s == 0.0 else y[3]
+    dx, dv, dp = derivative(y[0], y[1], y[2], u, p)
+    du = 0.0 if spool_tau_s == 0.0 else (u_cmd - y[3]) / spool_tau_s
+    return np.array([dx, dv, dp, du])
+
+
+@njit(cache=True)
+def _rk4_substep(x, v, P, ua, um, ub, h, p):
+    k1x, k1v, k1p = derivative(x, v, P, ua, p)
+    k2x, k2v, k2p = derivative(x + 0.5 * h * k1x, v + 0.5 * h * k1v, P + 0.5 * h * k1p, um, p)
+    k3x, k3v, k3p = derivative(x + 0.5 * h * k2x, v + 0.5 * h * k2v, P + 0.5 * h * k2p, um, p)
+    k4x, k4v, k4p = derivative(x + h * k3x, v + h * k3v, P + h * k3p, ub, p)
+    x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    P = P + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+    return x, v, min(max(P, p[PATM]), p[PS])  # clamp: MODEL.md section 1
+
+
+@njit(cache=True)
+def advance(state: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: float,
+            p: np.ndarray) -> bool:
+    """Advance one control period in place: ``n_sub`` RK4 sub-steps of ``h`` seconds.
+
+    :param state: [x m, v m/s, P Pa, u_spool V], updated in place.
+    :param u_cmd: valve command held over the period (zero-order hold), V.
+    :param h: sub-step, s. :param n_sub: number of sub-steps.
+    :param spool_half: exp(-h / (2 tau)) of the spool lag; 0 for no lag.
+    :param p: packed parameters.
+    :return: True when every state value is finite.
+    """
+    x, v, P, us = state[0], state[1], state[2], state[3]
+    if spool_half == 0.0:
+        us = u_cmd
+    full = spool_half * spool_half
+    for _ in range(n_sub):
+        um = u_cmd + (us - u_cmd) * spool_half
+        ub = u_cmd + (us - u_cmd) * full
+        x, v, P = _rk4_substep(x, v, P, us, um, ub, h, p)
+        us = ub
+    state[0], state[1], state[2], state[3] = x, v, P, us
+    return math.isfinite(x) and math.isfinite(v) and math.isfinite(P)
+
+
+@njit(cache=True, parallel=True)
+def advance_batch(states: np.ndarray, u_cmd: np.ndarray, h: float, n_sub: int,
+                  spool_half: np.ndarray, p: np.ndarray, ok: np.ndarray) -> None:
+    """:func:`advance` for a batch, one row per environment, in parallel.
+
+    :param states: (n, 4) states, updated in place. :param u_cmd: (n,) commands, V.
+    :param spool_half: (n,) spool factors. :param p: (n, n_params) packed parameters.
+    :param ok: (n,) bool, set to whether each row stayed finite.
+    """
+    for i in prange(states.shape[0]):
+        ok[i] = advance(states[i], u_cmd[i], h, n_sub, spool_half[i], p[i])
+
+
+@njit(cache=True)
+def equilibrium_pressure(x: float, p: np.ndarray) -> float:
+    """Absolute pressure that holds contraction ``x`` at rest: Patm + k x / A(x), Pa (eq 4).
+
+    :param x: contraction, m.
+    """
+    return p[PATM] + p[K] * x / force_area(x, p)
+
+
+def substeps_for(period_s: float) -> tuple[int, float]:
+    """Number and length (s) of equal sub-steps, none longer than ``MAX_SUBSTEP_S``.
+
+    :param period_s: control period, s.
+    """
+    n = max(1, math.ceil(period_s / MAX_SUBSTEP_S - 1e-9))
+    return n, period_s / n

@@ -1,0 +1,107 @@
+"""The lab around the plant: valve spool lag and the sensors' noise and resolution.
+
+Fidelity ``lab`` (the default) models the paper's rig (MODEL.md section 3); ``ideal``
+switches every element off and leaves exactly the plant of section 1 with noise-free,
+unquantised measurements. Each element is a field and can be switched on its own
+(``LabConfig.lab().replace(valve_bandwidth_hz=math.inf)``).
+
+Where the default figures come from:
+
+============================  =============  =================================================
+element                       lab default    source
+============================  =============  =================================================
+valve spool lag               109 Hz         Enfield LS-V05s bandwidth (paper, Setup)
+command saturation            +-2.5 V        paper; the action space maps [-1, 1] onto it
+position quantum              9.69 um        SP2-12 pot, 317.5 mm over 0-10 V, read by a
+                                             16-bit +-10 V DAQ (PCI-6221): 20 V / 2^16 per code
+position noise (1 sigma)      see field      calibrated once against Table 4 (see README)
+pressure quantum              47.7 Pa        MPX5700GP, 6.4 mV/kPa, on the same DAQ
+pressure noise (1 sigma)      300 Pa         "a few tenths of a kPa" (MODEL.md section 3)
+============================  =============  =================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ["LabConfig", "FIDELITIES", "resolve_fidelity"]
+
+_DAQ_VOLTS_PER_CODE = 20.0 / 2**16  # PCI-6221, +-10 V input range, 16 bit
+_POT_M_PER_VOLT = 317.5e-3 / 10.0  # SP2-12: 12.5 in stroke over 0-10 V
+_PRESSURE_PA_PER_VOLT = 1e3 / 6.4e-3  # MPX5700GP: 6.4 mV/kPa
+
+
+@dataclass(frozen=True)
+class LabConfig:
+    """Switchable elements of the rig around the plant (MODEL.md section 3).
+
+    :param valve_bandwidth_hz: first-order spool lag cut-off, Hz; ``math.inf`` = no lag.
+    :param position_noise_m: white noise on the position reading, 1 sigma, m.
+    :param position_quantum_m: position resolution, m; 0 = continuous.
+    :param pressure_noise_pa: white noise on the pressure reading, 1 sigma, Pa.
+    :param pressure_quantum_pa: pressure resolution, Pa; 0 = continuous.
+    """
+
+    valve_bandwidth_hz: float = 109.0
+    position_noise_m: float = 2.0e-6
+    position_quantum_m: float = _POT_M_PER_VOLT * _DAQ_VOLTS_PER_CODE
+    pressure_noise_pa: float = 300.0
+    pressure_quantum_pa: float = _PRESSURE_PA_PER_VOLT * _DAQ_VOLTS_PER_CODE
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or math.isnan(value) or value < 0.0:
+                raise ValueError(
+                    f"lab setting {f.name} = {value!r} must be a number >= 0 "
+                    "(0 or, for the valve bandwidth, math.inf switches it off)"
+                )
+        if self.valve_bandwidth_hz == 0.0:
+            raise ValueError(
+                "lab setting valve_bandwidth_hz = 0 would freeze the valve; "
+                "pass a positive bandwidth, or math.inf for no lag"
+            )
+        for name in ("position_noise_m", "position_quantum_m", "pressure_noise_pa",
+                     "pressure_quantum_pa"):
+            if math.isinf(getattr(self, name)):
+                raise ValueError(f"lab setting {name} must be finite")
+
+    @classmethod
+    def lab(cls) -> LabConfig:
+        """The paper's rig (the default)."""
+        return cls()
+
+    @classmethod
+    def ideal(cls) -> LabConfig:
+        """No valve lag, exact measurements: exactly MODEL.md section 1."""
+        return cls(math.inf, 0.0, 0.0, 0.0, 0.0)
+
+    def replace(self, **changes: float) -> LabConfig:
+        """A copy with some elements changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every element is off."""
+        return self == LabConfig.ideal()
+
+
+FIDELITIES: tuple[str, ...] = ("lab", "ideal")
+
+
+def resolve_fidelity(fidelity: str | LabConfig) -> LabConfig:
+    """``"lab"``, ``"ideal"`` or a :class:`LabConfig` -> a :class:`LabConfig`.
+
+    :raises ValueError: for any other value, listing the valid names.
+    """
+    if isinstance(fidelity, LabConfig):
+        return fidelity
+    if fidelity == "lab":
+        return LabConfig.lab()
+    if fidelity == "ideal":
+        return LabConfig.ideal()
+    raise ValueError(
+        f"unknown fidelity {fidelity!r}; valid: 'lab', 'ideal', or a pam_gym.LabConfig"
+    )
