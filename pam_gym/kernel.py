@@ -213,7 +213,7 @@ def step_one(sim, p, breaks, coefs, sines, noise, obs, action):
 
 @njit(cache=True, parallel=True)
 def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
-               terminated, truncated):
+               terminated, truncated, status):
     """:func:`step_one` (or :func:`reset_one` for envs that ended) for every env, in parallel.
 
     NEXT_STEP autoreset: an env whose ``done`` flag is set on entry is reset instead of
@@ -228,6 +228,7 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
         reset, on exit whether each env terminated or truncated.
     :param out: (7, n) float64, written: rows t, x, x_dot, pressure, x_ref, voltage,
         reward. :param terminated, truncated: (n,) bool, written.
+    :param status: (n,) int64, written: each env's status bits (0 for a reset).
     :return: (envs whose status has any bit beyond TERMINATED/TRUNCATED, envs done).
     """
     n_flag = 0
@@ -237,11 +238,12 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
         b = breaks[i][: sizes[i, 0]]
         c = coefs[i][: sizes[i, 1]]
         s = sines[i][: sizes[i, 2]]
-        status = 0
+        st = 0
         if done[i]:
             reset_one(sim, params[i], b, c, s, noise[i], obs[i])
         else:
-            status = step_one(sim, params[i], b, c, s, noise[i], obs[i], actions[i])
+            st = step_one(sim, params[i], b, c, s, noise[i], obs[i], actions[i])
+        status[i] = st
         out[0, i] = sim[TIME]
         out[1, i] = sim[X]
         out[2, i] = sim[V]
@@ -249,12 +251,12 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
         out[4, i] = sim[X_REF]
         out[5, i] = sim[VOLTAGE]
         out[6, i] = sim[REWARD]
-        term = (status & TERMINATED) != 0
-        trunc = (status & TRUNCATED) != 0
+        term = (st & TERMINATED) != 0
+        trunc = (st & TRUNCATED) != 0
         terminated[i] = term
         truncated[i] = trunc
         done[i] = term or trunc
-        if status > TERMINATED + TRUNCATED:
+        if st > TERMINATED + TRUNCATED:
             n_flag += 1
         if term or trunc:
             n_done += 1

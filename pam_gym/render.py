@@ -101,11 +101,9 @@ class TrackRenderer:
         self._trace_s = trace_s
         self._params = params
         fig = self._fig
-        grid = fig.add_gridspec(1, 3, width_ratios=(1.0, 0.06, 2.6), left=0.06, right=0.97,
-                                bottom=0.14, top=0.86, wspace=0.35)
-        self._ax_m = fig.add_subplot(grid[0, 0])
-        ax_cb = fig.add_subplot(grid[0, 1])
-        self._ax_t = fig.add_subplot(grid[0, 2])
+        self._ax_m = fig.add_axes((0.08, 0.24, 0.24, 0.62))
+        ax_cb = fig.add_axes((0.06, 0.12, 0.28, 0.03))
+        self._ax_t = fig.add_axes((0.44, 0.14, 0.53, 0.72))
 
         L0_mm = params.L0 * 1e3
         ax = self._ax_m
@@ -124,7 +122,8 @@ class TrackRenderer:
         (self._ref_line,) = ax.plot([-30.0, 30.0], [-L0_mm, -L0_mm], ls="--", color="tab:green",
                                     lw=1.2)
         ax.set_title("muscle", fontsize=9)
-        cbar = fig.colorbar(cm.ScalarMappable(norm=self._norm, cmap=self._cmap), cax=ax_cb)
+        cbar = fig.colorbar(cm.ScalarMappable(norm=self._norm, cmap=self._cmap), cax=ax_cb,
+                            orientation="horizontal")
         cbar.set_label("gauge pressure (kPa)", fontsize=8)
         cbar.ax.tick_params(labelsize=7)
 

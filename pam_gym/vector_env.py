@@ -1,0 +1,350 @@
+"""The native vector env of ``PAM-Track-v0``: n rigs stepped by one parallel numba call.
+
+``gym.make_vec("PAM-Track-v0", num_envs=4096)`` builds :class:`PAMTrackVectorEnv`. Each
+env is exactly a :class:`pam_gym.env.PAMTrackEnv`: the same compiled kernel
+(:func:`pam_gym.kernel.step_one`, called for every env inside
+:func:`pam_gym.kernel.step_batch`), its own ``numpy.random.Generator`` drawing its
+episodes in the same order (:func:`pam_gym.env.draw_episode`), its own reference,
+plant and noise block. So env i of a vector env reset with ``seed=s`` produces bit for
+bit the observations, rewards and info of a scalar env reset with ``seed=s + i`` and
+given the same actions (and, after an autoreset, of that scalar env reset again without
+a seed).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numba import njit
+
+from pam_gym.env import (
+    INFO_KEYS,
+    TRACE_S,
+    Episode,
+    check_reset_options,
+    draw_episode,
+    fill_noise,
+    resolve_reference_spec,
+    resolve_settings,
+    simulation_error,
+)
+from pam_gym.kernel import (
+    N_SIM,
+    NOISE_BLOCK,
+    NOISE_I,
+    NONFINITE,
+    configure,
+    step_batch,
+)
+from pam_gym.lab import LabConfig
+from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, OBS_BOUNDS, OBS_SIZE
+from pam_gym.params import PAMParams
+from pam_gym.randomization import DomainRandomization
+from pam_gym.references import Reference
+from pam_gym.render import RENDER_FPS, TraceBuffer, TrackRenderer
+
+__all__ = ["PAMTrackVectorEnv", "MAX_RENDERED_ENVS"]
+
+#: ``render()`` draws the first this many envs.
+MAX_RENDERED_ENVS = 4
+
+
+@njit(cache=True)
+def _first_nonfinite(values: np.ndarray) -> int:
+    for i in range(values.shape[0]):
+        if not math.isfinite(values[i]):
+            return i
+    return -1
+
+
+class PAMTrackVectorEnv(VectorEnv):
+    """``num_envs`` independent ``PAM-Track-v0`` rigs in one batched, parallel env.
+
+    Arguments are those of :class:`pam_gym.env.PAMTrackEnv` (whose docstring is the
+    manual) plus ``num_envs``. Spaces are the scalar env's, batched: actions (n, 1) in
+    [-1, 1], observations (n, 9) float32; rewards (n,) float64; ``info`` is a dict of
+    (n,) float64 arrays ``t``, ``x``, ``x_dot``, ``pressure``, ``x_ref``, ``voltage``
+    (SI units) with the usual all-True masks ``_t``, ``_x``, ... .
+
+    - Autoreset: NEXT_STEP. An env that terminated or truncated is reset by the next
+      ``step`` call, which returns its first observation with reward 0 and
+      terminated = truncated = False (its action is ignored).
+    - Seeding: ``reset(seed=s)`` seeds env i with ``s + i``; ``seed`` may also be a list
+      of ``num_envs`` seeds (ints or None). Each env draws from its own Generator:
+      random references, domain randomisation and sensor noise are per env.
+    - ``reset(options={"reference": r})`` sets the reference of every env (kept for
+      later resets); ``r`` may be one id or Reference, or a sequence of ``num_envs``.
+    - ``render_mode="rgb_array"``: ``render()`` returns a tuple of frames of the first
+      ``MAX_RENDERED_ENVS`` envs.
+
+    Attributes per env (lists, current episode): ``references``, ``plants``, ``labs``.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": RENDER_FPS,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        reference: str | Reference = "random",
+        fidelity: str | LabConfig = "lab",
+        params: PAMParams | str | Mapping[str, float] | None = None,
+        control_hz: float = 1000.0,
+        randomize: bool | DomainRandomization = False,
+        render_mode: str | None = None,
+        reward_weights: tuple[float, float] = DEFAULT_REWARD_WEIGHTS,
+        random_duration_s: float = 10.0,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
+            num_envs < 1
+        ):
+            raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
+        n = int(num_envs)
+        self._settings = resolve_settings(
+            fidelity, params, control_hz, randomize, reward_weights, random_duration_s
+        )
+        spec = resolve_reference_spec(reference, self._settings.control_hz)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode = {render_mode!r} is not supported by the vector env; pass "
+                "None or 'rgb_array'"
+            )
+        self.num_envs = n
+        self.render_mode = render_mode
+        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.single_observation_space = spaces.Box(
+            -OBS_BOUNDS, OBS_BOUNDS, (OBS_SIZE,), np.float32
+        )
+        self.observation_space = batch_space(self.single_observation_space, n)
+
+        self._ref_specs: list[str | Reference] = [spec] * n
+        self._rngs: list[np.random.Generator] | None = None
+        #: Current episode of each env: reference, plant and lab.
+        self.references: list[Reference | None] = [None] * n
+        self.plants: list[PAMParams] = [self._settings.params] * n
+        self.labs: list[LabConfig] = [self._settings.lab] * n
+
+        self._sims = np.zeros((n, N_SIM))
+        self._params = np.tile(self._settings.params.as_array(), (n, 1))
+        self._breaks = np.zeros((n, 2))
+        self._coefs = np.zeros((n, 1, 8))
+        self._sines = np.zeros((n, 1, 3))
+        self._sizes = np.zeros((n, 3), dtype=np.int64)
+        self._noise = np.zeros((n, NOISE_BLOCK, 2))
+        self._has_noise = np.zeros(n, dtype=bool)
+        self._done = np.zeros(n, dtype=bool)
+        self._status = np.zeros(n, dtype=np.int64)
+        self._n_flag = 0
+        self._n_done = 0
+        self._needs_reset = True
+        mask = np.ones(n, dtype=bool)
+        mask.setflags(write=False)
+        self._masks = {f"_{key}": mask for key in INFO_KEYS}  # shared, read-only
+
+        self._n_rendered = min(n, MAX_RENDERED_ENVS) if render_mode is not None else 0
+        self._traces = [
+            TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
+            for _ in range(self._n_rendered)
+        ]
+        self._renderers: list[TrackRenderer] | None = None
+
+    # --- the Gymnasium API ------------------------------------------------------------
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; see the class docstring for ``seed`` and ``options``.
+
+        :param seed: int s (env i gets s + i), a list of num_envs seeds, or None.
+        :param options: ``{"reference": r}`` or None.
+        """
+        n = self.num_envs
+        seeds = self._seeds(seed)
+        super().reset(seed=seeds[0] if seeds is not None else None)
+        if seeds is not None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        elif self._rngs is None:
+            master = int(np.random.SeedSequence().entropy) % (2**63)  # fresh OS entropy
+            self._rngs = [seeding.np_random(master + i)[0] for i in range(n)]
+        new_ref = check_reset_options(options)
+        if new_ref is not None:
+            self._set_references(new_ref)
+        for i in range(n):
+            self._install(i, draw_episode(self._settings, self._ref_specs[i], self._rngs[i],
+                                          self._noise[i]))
+        self._done[:] = True  # step_batch resets every env whose done flag is set
+        obs, _, _, _, info = self._run(np.zeros(n))
+        self._needs_reset = False
+        for trace in self._traces:
+            trace.clear()
+        self._record_traces(info)
+        return obs, info
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every env (NEXT_STEP autoreset of those that ended last step).
+
+        :param actions: shape (num_envs, 1) or (num_envs,), in [-1, 1] (clipped).
+        :raises ValueError: an action is NaN or inf (nothing is stepped).
+        :raises SimulationError: an env's integration became non-finite.
+        """
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (n,):
+            if a.size != n:
+                raise ValueError(
+                    f"actions have shape {a.shape}; the vector env takes ({n}, 1) or ({n},)"
+                )
+            a = a.reshape(n)
+        bad = _first_nonfinite(a)
+        if bad >= 0:
+            raise ValueError(
+                f"action of env {bad} = {a[bad]!r} is not finite; pass numbers in [-1, 1] "
+                "(finite values outside are clipped). No env was stepped."
+            )
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step() (also after a SimulationError)")
+        resetting = None
+        if self._n_done:
+            resetting = self._done.copy()
+            for i in np.flatnonzero(self._done):
+                self._install(i, draw_episode(self._settings, self._ref_specs[i],
+                                              self._rngs[i], self._noise[i]))
+        if self._n_flag:
+            # Noise blocks used up on the last step: refill those of the envs that step
+            # now (an env that resets draws a fresh block instead), as the scalar env does.
+            idx = np.flatnonzero((self._sims[:, NOISE_I] >= NOISE_BLOCK) & ~self._done)
+            for i in idx:
+                fill_noise(self._rngs[i], self._noise[i], bool(self._has_noise[i]))
+                self._sims[i, NOISE_I] = 0.0
+        result = self._run(a)
+        if self._traces:
+            if resetting is not None:
+                for i in np.flatnonzero(resetting[: self._n_rendered]):
+                    self._traces[i].clear()
+            self._record_traces(result[4])
+        return result
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Frames (uint8 (400, 720, 3)) of the first ``MAX_RENDERED_ENVS`` envs."""
+        if self.render_mode is None:
+            return None
+        if self._renderers is None:
+            self._renderers = [TrackRenderer(self.plants[i], trace_s=TRACE_S)
+                               for i in range(self._n_rendered)]
+        frames = []
+        for i, renderer in enumerate(self._renderers):
+            renderer.set_params(self.plants[i])
+            t, x, _, pressure, _, x_ref, voltage, _ = self._sims[i, :8].tolist()
+            frames.append(renderer.draw(t, x, x_ref, pressure, voltage,
+                                        self._traces[i].samples()))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Release the renderers' figures."""
+        if self._renderers is not None:
+            for renderer in self._renderers:
+                renderer.close()
+            self._renderers = None
+
+    # --- internals --------------------------------------------------------------------
+    def _seeds(self, seed: Any) -> list[int | None] | None:
+        n = self.num_envs
+        if seed is None:
+            return None
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed = {seed} must be >= 0")
+            return [int(seed) + i for i in range(n)]
+        if isinstance(seed, Sequence) and not isinstance(seed, str):
+            if len(seed) != n:
+                raise ValueError(
+                    f"seed is a sequence of {len(seed)} seeds; pass one per env ({n}) or an "
+                    "int s (env i gets s + i)"
+                )
+            return [None if s is None else int(s) for s in seed]
+        raise ValueError(f"seed = {seed!r} must be an int, a list of {n} ints/None, or None")
+
+    def _set_references(self, new_ref: Any) -> None:
+        n = self.num_envs
+        hz = self._settings.control_hz
+        if isinstance(new_ref, (list, tuple)):
+            if len(new_ref) != n:
+                raise ValueError(
+                    f"options['reference'] is a sequence of {len(new_ref)}; pass one "
+                    f"reference for all envs or a sequence of num_envs = {n}"
+                )
+            self._ref_specs = [resolve_reference_spec(r, hz) for r in new_ref]
+        else:
+            self._ref_specs = [resolve_reference_spec(new_ref, hz)] * n
+
+    def _install(self, i: int, episode: Episode) -> None:
+        """Write env i's new episode into the batched arrays."""
+        s = self._settings
+        configure(self._sims[i], episode.lab, s.control_hz, s.reward_weights, episode.n_steps)
+        self._params[i] = episode.params.as_array()
+        ref = episode.reference
+        nb, nk, ns = ref.breaks.shape[0], ref.coefs.shape[0], ref.sines.shape[0]
+        self._ensure_capacity(nb, nk, ns)
+        self._breaks[i, :nb] = ref.breaks
+        self._coefs[i, :nk] = ref.coefs
+        self._sines[i, :ns] = ref.sines
+        self._sizes[i] = (nb, nk, ns)
+        self._has_noise[i] = episode.has_noise
+        self.references[i] = ref
+        self.plants[i] = episode.params
+        self.labs[i] = episode.lab
+
+    def _ensure_capacity(self, nb: int, nk: int, ns: int) -> None:
+        n = self.num_envs
+        if nb > self._breaks.shape[1]:
+            grown = np.zeros((n, max(nb, 2 * self._breaks.shape[1])))
+            grown[:, : self._breaks.shape[1]] = self._breaks
+            self._breaks = grown
+        if nk > self._coefs.shape[1]:
+            grown = np.zeros((n, max(nk, 2 * self._coefs.shape[1]), 8))
+            grown[:, : self._coefs.shape[1]] = self._coefs
+            self._coefs = grown
+        if ns > self._sines.shape[1]:
+            grown = np.zeros((n, max(ns, 2 * self._sines.shape[1]), 3))
+            grown[:, : self._sines.shape[1]] = self._sines
+            self._sines = grown
+
+    def _run(self, actions: np.ndarray):
+        n = self.num_envs
+        obs = np.empty((n, OBS_SIZE), dtype=np.float32)
+        out = np.empty((7, n))
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
+        self._n_flag, self._n_done = step_batch(
+            self._sims, self._params, self._breaks, self._coefs, self._sines, self._sizes,
+            self._noise, obs, actions, self._done, out, terminated, truncated, self._status,
+        )
+        if self._n_flag:
+            failed = np.flatnonzero(self._status & NONFINITE)
+            if failed.size:
+                self._needs_reset = True
+                raise simulation_error(self._sims[failed[0]], f" in env {failed[0]}")
+        info: dict[str, Any] = dict(zip(INFO_KEYS, out[:6], strict=True))
+        info.update(self._masks)
+        return obs, out[6], terminated, truncated, info
+
+    def _record_traces(self, info: dict[str, Any]) -> None:
+        for i, trace in enumerate(self._traces):
+            trace.push(float(info["t"][i]), float(info["x"][i]), float(info["x_ref"][i]))
+
