@@ -1,0 +1,239 @@
+"""``pam-eval``: run controllers through the paper's five experiments, Table 4 style.
+
+::
+
+    pam-eval --controller pismc                       # the five experiments, one seed
+    pam-eval --controller pismc smc pid --seeds 5 --out results/
+    pam-eval --controller pid --experiments step poly7
+    pam-eval --list                                   # controllers and experiments
+    pam-eval --controller sac --model runs/sac0       # model_path=... for the factory
+
+Prints the comparison with Table 4 (and the step response) on stdout, the wall time and
+the real-time factor; a progress bar and one-line warnings go to stderr. ``--out DIR``
+writes ``results.csv``, ``report.md`` and PNG figures.
+
+Exit status: 0 all runs succeeded; 1 some runs failed (reported, the rest written);
+2 bad arguments (one line on stderr, nothing run); 130 interrupted (partial results
+written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+__all__ = ["main"]
+
+PROG = "pam-eval"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _parser() -> _Parser:
+    p = _Parser(prog=PROG, description="Evaluate PAM controllers on the paper's five "
+                "experiments (Table 4) in the PAM-Track-v0 simulator.")
+    p.add_argument("--controller", "-c", nargs="+", metavar="NAME",
+                   help="controller name(s), see --list")
+    p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
+                   help="experiment id(s) (default: all five)")
+    p.add_argument("--seeds", type=_positive_int, default=1, metavar="N",
+                   help="number of seeds per run (default 1); mean +- sample std")
+    p.add_argument("--seed-start", type=_nonnegative_int, default=0, metavar="S",
+                   help="first seed (default 0)")
+    p.add_argument("--fidelity", choices=("lab", "ideal"), default="lab",
+                   help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
+    p.add_argument("--params", default="reconstructed", metavar="PRESET",
+                   help="plant preset: reconstructed (default) or geometry_fixed")
+    p.add_argument("--model", nargs="+", metavar="PATH|NAME=PATH",
+                   help="model_path for an RL controller: PATH with one --controller, "
+                   "or NAME=PATH per controller")
+    p.add_argument("--out", "-o", metavar="DIR",
+                   help="write results.csv, report.md and PNG figures here")
+    p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
+                   help="write the figures with --out (default: yes)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: only on a terminal)")
+    p.add_argument("--list", action="store_true", help="list controllers and experiments")
+    return p
+
+
+def _fail(message: str) -> NoReturn:
+    sys.stderr.write(f"{PROG}: error: {message}\n")
+    raise SystemExit(2)
+
+
+def _available_controllers() -> list[str]:
+    try:
+        import controllers
+    except Exception as err:  # noqa: BLE001
+        _fail(f"cannot import the controllers package: {err}")
+    return controllers.available()
+
+
+def _print_list() -> None:
+    from eval.experiments import EXPERIMENTS
+    from eval.paper import TABLE4
+
+    print("controllers:")
+    for name in _available_controllers():
+        print(f"  {name}")
+    print("experiments (Table 4 order):")
+    for e in EXPERIMENTS.values():
+        paper = TABLE4[e.id]
+        windows = []
+        if e.max_error_from_s is not None:
+            windows.append(f"max error t >= {e.max_error_from_s:g} s "
+                           f"(paper {paper.max_error_mm:g} mm)")
+        if e.ss_windows_s:
+            spans = ", ".join(f"[{a:g}, {b:g})" for a, b in e.ss_windows_s)
+            windows.append(f"S.S. error {spans} s (paper {paper.ss_error_mm:g} mm)")
+        print(f"  {e.id:<11} {e.duration_s:>5g} s  Fig. {e.figure}: {e.title}; "
+              + "; ".join(windows))
+
+
+def _model_overrides(models: Sequence[str] | None,
+                     ctrls: Sequence[str]) -> dict[str, dict[str, str]]:
+    if not models:
+        return {}
+    out: dict[str, dict[str, str]] = {}
+    for item in models:
+        name, sep, path = item.partition("=")
+        if not sep:
+            if len(ctrls) != 1 or len(models) != 1:
+                _fail("--model PATH needs exactly one --controller; with several, pass "
+                      "--model NAME=PATH for each")
+            name, path = ctrls[0], item
+        if name not in ctrls:
+            _fail(f"--model {item}: {name!r} is not among --controller {' '.join(ctrls)}")
+        if not (Path(path).exists() or Path(path + ".zip").exists()):
+            _fail(f"--model {item}: no such file or folder {path!r} (nor {path}.zip)")
+        out[name] = {"model_path": path}
+    return out
+
+
+def _check_writable(out: str) -> Path:
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".pam-eval-", delete=True):
+            pass
+    except OSError as err:
+        _fail(f"cannot write to --out {out!r}: {err.strerror or err}")
+    return path
+
+
+def _validate(args: argparse.Namespace) -> dict:
+    """Every argument checked before anything runs (exit 2 on the first bad one)."""
+    from eval.experiments import EXPERIMENT_IDS
+    from pam_gym.params import resolve_params
+
+    if not args.controller:
+        _fail("no controller given: pass --controller NAME (see --list)")
+    known = _available_controllers()
+    unknown = [c for c in args.controller if c not in known]
+    if unknown:
+        _fail(f"unknown controller {', '.join(map(repr, unknown))}; valid: {', '.join(known)}")
+    if len(set(args.controller)) != len(args.controller):
+        _fail(f"controller given twice: {' '.join(args.controller)}")
+    if args.experiments:
+        bad = [e for e in args.experiments if e not in EXPERIMENT_IDS]
+        if bad:
+            _fail(f"unknown experiment {', '.join(map(repr, bad))}; valid: "
+                  f"{', '.join(EXPERIMENT_IDS)}")
+    try:
+        resolve_params(args.params)
+    except ValueError as err:
+        _fail(" ".join(str(err).split()))
+    overrides = _model_overrides(args.model, args.controller)
+    out = _check_writable(args.out) if args.out else None
+    return {"overrides": overrides, "out": out}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``pam-eval``; returns the exit status (see the module docs)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(argv)
+    if args.list:
+        _print_list()
+        return 0
+    checked = _validate(args)
+
+    from tqdm.auto import tqdm
+
+    from eval.report import comparison_table, step_table, write_outputs
+    from eval.suite import run_suite
+
+    def warn(message: str) -> None:
+        tqdm.write(f"{PROG}: warning: {message}", file=sys.stderr)
+
+    result = run_suite(
+        args.controller, args.experiments, args.seeds, seed_start=args.seed_start,
+        fidelity=args.fidelity, params=args.params,
+        controller_overrides=checked["overrides"], keep_traces=bool(args.out and args.plots),
+        progress=args.progress, on_failure=warn,
+    )
+    frame = result.frame
+    seeds = result.settings["seeds"]
+    print(f"PAM-Track-v0, {args.fidelity} fidelity, {args.params} plant, "
+          f"seed{'s' if len(seeds) > 1 else ''} {seeds[0]}"
+          + (f"..{seeds[-1]}" if len(seeds) > 1 else "")
+          + ("; mean +- sample std over seeds" if len(seeds) > 1 else ""))
+    print()
+    print("Max and steady-state (S.S.) tracking error, mm; ratio = controller / paper "
+          "(Table 4)")
+    print(comparison_table(frame))
+    st = step_table(frame)
+    if st:
+        print()
+        print("Step response (paper: no overshoot, < 0.1 mm within 0.5 s)")
+        print(st)
+    n_failed = int((frame["status"] != "ok").sum())
+    print()
+    if checked["out"] is not None:
+        command = " ".join([PROG] + [shlex.quote(a) for a in argv])
+        paths = write_outputs(result, checked["out"], plots=args.plots, command=command,
+                              on_failure=warn)
+        print(f"wrote {len(paths)} files to {os.fspath(checked['out'])}/: "
+              + ", ".join(p.name for p in paths))
+    print(f"wall time {result.wall_s:.2f} s for {result.sim_s:.1f} simulated s: "
+          f"real-time factor {result.real_time_factor:.1f}x")
+    if result.interrupted:
+        sys.stderr.write(f"{PROG}: interrupted; the results so far were kept\n")
+        return 130
+    if n_failed:
+        sys.stderr.write(f"{PROG}: {n_failed} of {len(frame)} runs failed (see above)\n")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
