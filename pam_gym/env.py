@@ -245,12 +245,13 @@ def check_reset_options(options: Mapping[str, Any] | None) -> Any:
 
 def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:
     """A :class:`SimulationError` describing the failed step of one env's ``sim`` vector."""
+    s = sim.tolist()  # Python floats: their repr is plain "nan", "1.25"
     return SimulationError(
-        f"the plant's integration became non-finite{where} at step {int(sim[STEP]) + 1} "
-        f"(t = {sim[TIME]:.6g} s): from state x = {sim[PRE_X]!r} m, v = {sim[PRE_V]!r} m/s, "
-        f"P = {sim[PRE_P]!r} Pa, u_spool = {sim[PRE_U]!r} V with command "
-        f"u = {sim[VOLTAGE]!r} V it reached x = {sim[X]!r} m, v = {sim[V]!r} m/s, "
-        f"P = {sim[P]!r} Pa. Reset the env; if the plant was overridden, check its "
+        f"the plant's integration became non-finite{where} at step {int(s[STEP]) + 1} "
+        f"(t = {s[TIME]:.6g} s): from state x = {s[PRE_X]!r} m, v = {s[PRE_V]!r} m/s, "
+        f"P = {s[PRE_P]!r} Pa, u_spool = {s[PRE_U]!r} V with command "
+        f"u = {s[VOLTAGE]!r} V it reached x = {s[X]!r} m, v = {s[V]!r} m/s, "
+        f"P = {s[P]!r} Pa. Reset the env; if the plant was overridden, check its "
         "parameters (a very light or very soft plant needs a higher control_hz)"
     )
 
@@ -297,7 +298,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     | 4   | a_ref       | reference acceleration                            | 1 m/s^2 | -20  | 20  |
     | 5   | j_ref       | reference jerk                                    | 5 m/s^3 | -200 | 200 |
     | 6   | error_meas  | x_meas - x_ref                                    | 1 mm    | -100 | 100 |
-    | 7   | v_meas      | (x_meas - prev. x_meas) * control_hz; 0 at reset  | 0.1 m/s | -100 | 100 |
+    | 7   | v_meas      | (x_meas - prev. x_meas) / period; 0 at reset      | 0.1 m/s | -100 | 100 |
     | 8   | u_prev      | the previous action (0 at reset)                  | 1       | -1   | 1   |
 
     Under ``fidelity="ideal"`` the measurements are the true state exactly.

@@ -33,6 +33,7 @@ NOISE_I               next unused row of the noise block                        
 X_MEAS_PREV           previous measured contraction (for v_meas)                m
 ACTION_PREV           previous clipped action                                   1
 PRE_X ... PRE_U       state before the last step (for error messages)           as X..U
+RATE                  control rate (t_k = k / RATE exactly as documented)        Hz
 ====================  ========================================================  ========
 
 The noise block is a (:data:`NOISE_BLOCK`, 2) array of standard normals (column 0:
@@ -76,7 +77,8 @@ TIME, X, V, P, U_SPOOL, X_REF, VOLTAGE, REWARD = range(8)
 DT, H, N_SUB, SPOOL_HALF, POS_STD, POS_Q, PR_STD, PR_Q, W_U, W_DU, N_STEPS = range(8, 19)
 STEP, NOISE_I, X_MEAS_PREV, ACTION_PREV = range(19, 23)
 PRE_X, PRE_V, PRE_P, PRE_U = range(23, 27)
-N_SIM = 27
+RATE = 27
+N_SIM = 28
 
 #: Rows of standard normals drawn at once from the env's Generator (2 columns).
 NOISE_BLOCK = 512
@@ -111,6 +113,7 @@ def configure(
     dt = 1.0 / control_hz
     n_sub, h = substeps_for(dt)
     sim[DT] = dt
+    sim[RATE] = control_hz
     sim[H] = h
     sim[N_SUB] = n_sub
     # The spool lag over half a sub-step, as advance() wants it (RK4 mid-stage).
@@ -186,7 +189,7 @@ def step_one(sim, p, breaks, coefs, sines, noise, obs, action):
         return NONFINITE
     k = sim[STEP] + 1.0
     sim[STEP] = k
-    t = k * sim[DT]
+    t = k / sim[RATE]
     sim[TIME] = t
     xr, vr, ar, jr = evaluate_reference(breaks, coefs, sines, t)
     x = sim[X]
