@@ -214,7 +214,7 @@ class PAMTrackVectorEnv(VectorEnv):
         bad = _first_nonfinite(a)
         if bad >= 0:
             raise ValueError(
-                f"action of env {bad} = {a[bad]!r} is not finite; pass numbers in [-1, 1] "
+                f"action of env {bad} = {float(a[bad])!r} is not finite; pass numbers in [-1, 1] "
                 "(finite values outside are clipped). No env was stepped."
             )
         if self._needs_reset:
