@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from eval import metrics as m
 from eval.experiments import EXPERIMENT_IDS, EXPERIMENTS
@@ -148,3 +150,13 @@ def test_paper_figures_are_table_4_and_the_literature() -> None:
         "sine_0.5hz": (0.71, None), "sine_1hz": (1.9, None), "poly7": (0.37, None),
         "poly7_rest": (0.38, 0.05), "step": (None, 0.05)}
     assert sorted(f.value_mm for f in LITERATURE) == [0.03, 0.75, 1.5]
+
+
+@given(st.lists(st.floats(-0.05, 0.05), min_size=2, max_size=200), st.integers(0, 199))
+def test_rmse_never_exceeds_max_error_and_ss_over_everything_is_max(errs, start) -> None:
+    e = np.array(errs)
+    t = np.arange(e.size) * DT
+    start_s = min(start, e.size - 1) * DT
+    mx = m.max_error_mm(t, e, start_s)
+    assert m.rmse_mm(t, e, start_s) <= mx * (1 + 1e-12) + 1e-12
+    assert m.ss_error_mm(t, e, [(start_s, math.inf)]) == mx
