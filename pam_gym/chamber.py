@@ -15,7 +15,7 @@ from pam_gym.valve import mass_flow
 __all__ = ["pressure_rate"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pressure_rate(x: float, v: float, pressure: float, u: float, p: np.ndarray) -> float:
     """dP/dt = (R T mdot - P dV/dt) / V with dV/dt = A(x) v, Pa/s (eqs 6, 14, 15).
 

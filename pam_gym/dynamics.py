@@ -39,7 +39,7 @@ __all__ = [
 MAX_SUBSTEP_S = 0.5e-3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivative(x: float, v: float, pressure: float, u: float, p: np.ndarray):
     """Right-hand side of eq 16: (dx/dt m/s, dv/dt m/s^2, dP/dt Pa/s).
 
@@ -64,7 +64,7 @@ def rhs(y: np.ndarray, u_cmd: float, p: np.ndarray, spool_tau_s: float = 0.0) ->
     return np.array([dx, dv, dp, du])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rk4_substep(x, v, P, ua, um, ub, h, p):
     k1x, k1v, k1p = derivative(x, v, P, ua, p)
     k2x, k2v, k2p = derivative(x + 0.5 * h * k1x, v + 0.5 * h * k1v, P + 0.5 * h * k1p, um, p)

@@ -18,20 +18,20 @@ from pam_gym._index import B, C, K, L0, M, MU, N, PATM
 __all__ = ["length", "volume", "force_area", "force_area_slope", "force", "acceleration"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def length(x: float, p: np.ndarray) -> float:
     """Muscle length L = L0 - x, m (eq 1). :param x: contraction, m."""
     return p[L0] - x
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def volume(x: float, p: np.ndarray) -> float:
     """Chamber volume V = L (b^2 - L^2) / (4 pi n^2), m^3 (eq 2). :param x: contraction, m."""
     L = p[L0] - x
     return L * (p[B] * p[B] - L * L) / (4.0 * math.pi * p[N] * p[N])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def force_area(x: float, p: np.ndarray) -> float:
     """Force area A = -dV/dL = (3 L^2 - b^2) / (4 pi n^2), m^2 (eq 3).
 
@@ -44,13 +44,13 @@ def force_area(x: float, p: np.ndarray) -> float:
     return (3.0 * L * L - p[B] * p[B]) / (4.0 * math.pi * p[N] * p[N])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def force_area_slope(x: float, p: np.ndarray) -> float:
     """dA/dx = -6 L / (4 pi n^2), m (derivative of eq 3; used by the SMC's model)."""
     return -6.0 * (p[L0] - x) / (4.0 * math.pi * p[N] * p[N])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def force(x: float, pressure: float, p: np.ndarray) -> float:
     """Pulling force F = (P - Patm) A(x), N (eq 3, gauge pressure).
 
@@ -59,7 +59,7 @@ def force(x: float, pressure: float, p: np.ndarray) -> float:
     return (pressure - p[PATM]) * force_area(x, p)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def acceleration(x: float, v: float, pressure: float, p: np.ndarray) -> float:
     """dv/dt = (Pg A(x) - c v - mu v Pg - k x) / M, m/s^2 (eq 4, mu-term with gauge Pg).
 

@@ -61,6 +61,7 @@ OBS_SCALES = np.array([f[1] for f in OBS_FIELDS], dtype=np.float64)
 OBS_BOUNDS = np.array([f[3] for f in OBS_FIELDS], dtype=np.float32)
 DEFAULT_REWARD_WEIGHTS: tuple[float, float] = (0.01, 0.05)
 _ERR_SCALE = 1e-3  # m, the reward's error unit
+_BOUNDS = OBS_BOUNDS.copy()  # a global array: numba freezes it as a constant
 
 
 class Measurement(NamedTuple):
@@ -103,8 +104,8 @@ def fill_observation(out, x_meas, p_meas_gauge, x_ref, v_ref, a_ref, j_ref, v_me
     out[6] = (x_meas - x_ref) / 1e-3
     out[7] = v_meas / 0.1
     out[8] = u_prev
-    for i in range(out.shape[0]):  # keep inside the documented bounds
-        b = (2.0, 2.0, 2.0, 5.0, 20.0, 200.0, 100.0, 100.0, 1.0)[i]
+    for i in range(OBS_SIZE):  # keep inside the documented bounds
+        b = _BOUNDS[i]
         if out[i] > b:
             out[i] = b
         elif out[i] < -b:

@@ -21,14 +21,14 @@ __all__ = ["R_LINEAR", "psi", "mass_flow", "spool_decay"]
 R_LINEAR = 0.995
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _psi_unchoked(pu: float, r: float, p: np.ndarray) -> float:
     # eq 10; r^((g-1)/g) = r / r^(1/g) saves a power.
     r_inv_g = r ** (1.0 / p[GAMMA])
     return p[C2] * p[CF] * pu / math.sqrt(p[T]) * r_inv_g * math.sqrt(1.0 - r / r_inv_g)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def psi(pu: float, pd: float, p: np.ndarray) -> float:
     """Area-normalised mass flow Psi(Pu, Pd), kg/(s m^2) (eqs 8-10).
 
@@ -47,7 +47,7 @@ def psi(pu: float, pd: float, p: np.ndarray) -> float:
     return _psi_unchoked(pu, r, p)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_flow(u: float, pressure: float, p: np.ndarray) -> float:
     """Mass flow into the chamber mdot = Kav u Psi, kg/s (eqs 7, 13).
 
