@@ -31,6 +31,7 @@ __all__ = ["plot_experiment", "plot_phase_plane", "save_all"]
 
 _MM = 1e3
 _ZOOM_MM = 0.5  # half-height of the step's zoomed error panel
+_SYMLOG_SPREAD = 10.0  # peak-error ratio between controllers above which the axis is symlog
 _SLOPE_LAMBDA = 10.0  # 1/s: the "typical slope -lambda" of a sliding mode (PISMC lambda)
 
 
@@ -52,6 +53,15 @@ def _paper_lines(ax, value_mm: float, label: str) -> None:
     for sign in (1, -1):
         ax.axhline(sign * value_mm, color="k", ls=":", lw=1.0,
                    label=label if sign == 1 else None)
+
+
+def _symlog_if_spread(ax, peaks_mm: Sequence[float], paper_mm: float) -> None:
+    """A symmetric-log error axis when the controllers' errors differ by more than
+    :data:`_SYMLOG_SPREAD`, so that a good controller stays visible beside a bad one."""
+    good = min(peaks_mm)
+    if good > 0.0 and max(peaks_mm) / good > _SYMLOG_SPREAD:
+        ax.set_yscale("symlog", linthresh=max(paper_mm, good, 0.05), linscale=1.5)
+        ax.set_ylabel("error $x - x_D$ (mm, symlog)")
 
 
 def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
@@ -111,11 +121,12 @@ def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
         ax_z.legend(loc="lower right", fontsize=7, ncol=3)
     else:
         win = [tr.error[window_mask(tr.t, exp.rmse_from_s)] for tr in traces]
-        err_peak = max(float(np.max(np.abs(w))) if w.size else 0.0 for w in win) * _MM
+        peaks = [float(np.max(np.abs(w))) * _MM if w.size else 0.0 for w in win]
         paper_mm = paper.max_error_mm if paper is not None and paper.max_error_mm else 0.0
-        lim = 1.25 * max(err_peak, paper_mm, 0.05)
+        lim = 1.25 * max(*peaks, paper_mm, 0.05)
         if math.isfinite(lim):
             ax_e.set_ylim(-lim, lim)  # the start-up transient may go off the scale
+            _symlog_if_spread(ax_e, peaks, paper_mm)
     if ax_e.get_legend_handles_labels()[0]:
         ax_e.legend(loc="lower right", fontsize=7, ncol=2)
     for ax in axes:

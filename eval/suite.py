@@ -231,9 +231,10 @@ def run_suite(
     rows: list[dict[str, Any]] = []
     traces: dict[tuple[str, str], Trace] = {}
     total_sim = sum(e.duration_s for e in exps) * len(ctrl_list) * len(seed_list)
-    bar = tqdm(total=total_sim, unit="sim s", disable=(None if progress is None
-               else not progress), leave=False, dynamic_ncols=True,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}{postfix}]")
+    bar = tqdm(total=total_sim, unit="sim s", disable=None if progress is None else not progress,
+               leave=False, dynamic_ncols=True,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s "
+                          "[{elapsed}<{remaining}{postfix}]")
     sim_s = 0.0
     interrupted = False
     start = time.perf_counter()
