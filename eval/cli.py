@@ -60,7 +60,9 @@ def _nonnegative_int(text: str) -> int:
 
 def _parser() -> _Parser:
     p = _Parser(prog=PROG, description="Evaluate PAM controllers on the paper's five "
-                "experiments (Table 4) in the PAM-Track-v0 simulator.")
+                "experiments (Table 4) in the PAM-Track-v0 simulator.",
+                epilog="exit status: 0 all runs succeeded, 1 some runs failed (reported, "
+                "the rest written), 2 bad arguments (nothing run), 130 interrupted")
     p.add_argument("--controller", "-c", nargs="+", metavar="NAME",
                    help="controller name(s), see --list")
     p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
