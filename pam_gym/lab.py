@@ -14,7 +14,12 @@ valve spool lag               109 Hz         Enfield LS-V05s bandwidth (paper, S
 command saturation            +-2.5 V        paper; the action space maps [-1, 1] onto it
 position quantum              9.69 um        SP2-12 pot, 317.5 mm over 0-10 V, read by a
                                              16-bit +-10 V DAQ (PCI-6221): 20 V / 2^16 per code
-position noise (1 sigma)      see field      calibrated once against Table 4 (see README)
+position noise (1 sigma)      3.5 um         calibrated against Table 4's steady-state errors:
+                                             the value on a 0-8 um grid for which PISMC on
+                                             the reconstructed plant gives both figures
+                                             closest to 0.05 mm (mean squared log ratio over
+                                             seeds 0-9: 0.042 and 0.055 mm), once, for all
+                                             experiments
 pressure quantum              47.7 Pa        MPX5700GP, 6.4 mV/kPa, on the same DAQ
 pressure noise (1 sigma)      300 Pa         "a few tenths of a kPa" (MODEL.md section 3)
 ============================  =============  =================================================
@@ -45,7 +50,7 @@ class LabConfig:
     """
 
     valve_bandwidth_hz: float = 109.0
-    position_noise_m: float = 2.0e-6
+    position_noise_m: float = 3.5e-6
     position_quantum_m: float = _POT_M_PER_VOLT * _DAQ_VOLTS_PER_CODE
     pressure_noise_pa: float = 300.0
     pressure_quantum_pa: float = _PRESSURE_PA_PER_VOLT * _DAQ_VOLTS_PER_CODE

@@ -1,0 +1,60 @@
+"""Controllers for PAM-Track: the paper's PISMC, a traditional model-based SMC and a PID.
+
+``controllers.make(name, **gains)`` builds one; ``controllers.available()`` lists the
+names; ``@controllers.register(name)`` and ``controllers.register_lazy(name,
+"module:attr")`` add more, and so does an entry point in the group
+``pam_gym.controllers``. Every controller acts on the observation only
+(:mod:`pam_gym.observation`) and follows :class:`controllers.base.Controller`.
+
+=========================  ==========================================================
+name                       controller
+=========================  ==========================================================
+``pismc``                  the paper's PI sliding-mode law, eqs 17-25 (MODEL.md sec. 4)
+``pismc_unsquared``        the same with lambda instead of lambda^2 (ablation)
+``smc``                    traditional integral SMC with model-based equivalent control
+``pid``                    PID with derivative filter, anti-windup, velocity feedforward
+``ppo``, ``sac``, ``td3``  the RL baselines (:mod:`baselines.policy`), imported lazily
+=========================  ==========================================================
+"""
+
+from controllers.base import BaseController, Controller
+from controllers.pid import PID
+from controllers.pismc import PISMC
+from controllers.registry import (
+    ENTRY_POINT_GROUP,
+    available,
+    make,
+    register,
+    register_lazy,
+    unregister,
+)
+from controllers.smc import SMC
+
+__all__ = [
+    "BaseController",
+    "Controller",
+    "ENTRY_POINT_GROUP",
+    "PID",
+    "PISMC",
+    "SMC",
+    "available",
+    "make",
+    "register",
+    "register_lazy",
+    "unregister",
+]
+
+
+def _pismc_unsquared(**overrides: float | bool) -> PISMC:
+    """The ablation: PISMC with lambda instead of lambda^2 (square_lambda=False)."""
+    overrides.setdefault("square_lambda", False)
+    return PISMC(**overrides)
+
+
+register("pismc")(PISMC)
+register("pismc_unsquared")(_pismc_unsquared)
+register("smc")(SMC)
+register("pid")(PID)
+# The RL baselines: imported (with torch) only when made.
+for _algo in ("ppo", "sac", "td3"):
+    register_lazy(_algo, f"baselines.policy:make_{_algo}")

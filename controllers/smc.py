@@ -1,0 +1,344 @@
+"""Traditional integral sliding-mode control with model-based equivalent control.
+
+The design the paper compares against (MODEL.md section 4; Slotine's integral surface).
+The third-order model of the muscle, from eq 4 differentiated once with eq 15:
+
+.. math::
+
+    \\dddot x = f + g u, \\qquad
+    g = \\frac{(A - \\mu v) R T K_{av} \\Psi}{M V}, \\qquad
+    f = \\frac{A'(x) v P_g - (A - \\mu v) P A v / V - c a - \\mu a P_g - k v}{M}
+
+with ``A = force_area``, ``A' = force_area_slope``, ``V = volume`` and ``Psi =
+valve.psi`` evaluated by the SAME compiled functions as the plant, on the controller's
+own nominal parameters (``nominal_params``; default the reconstructed plant), so model
+mismatch can be studied. With lambda NOT squared:
+
+.. math::
+
+    s = \\Big(\\frac{d}{dt} + \\lambda\\Big)^3 \\int e
+      = \\ddot e + 3\\lambda \\dot e + 3\\lambda^2 e + \\lambda^3 \\int e
+
+.. math::
+
+    u = \\frac{\\dddot x_D - f - 3\\lambda \\ddot e - 3\\lambda^2 \\dot e - \\lambda^3 e
+              - K \\,\\mathrm{sat}(s/\\phi)}{g}, \\quad \\text{clipped to } \\pm u_{max}
+
+Units: e m, de m/s, dde m/s^2, s m/s^2, f and K m/s^3, g m/s^3 per V, u V.
+
+Valve branch. ``g`` depends on the sign of ``u`` (fill: Psi(Ps, P); vent: Psi(P,
+Patm), eq 13). Both branches give g > 0, so the sign of the command equals the sign of
+``nu - f`` (``nu`` the numerator without ``f``): the controller computes ``nu - f`` once,
+picks the fill branch when it is >= 0 and the vent branch otherwise, and divides by that
+branch's g. The choice is therefore consistent (the command has the sign of the branch
+it was computed with) and unique. g is floored at ``G_FLOOR`` (near Ps when filling, or
+near Patm when venting, the valve can do almost nothing and the command saturates).
+
+Measurements and estimator. Pressure: the measured gauge pressure plus the NOMINAL
+Patm, clamped to the nominal [Patm, Ps], used as is in f and g. Position, velocity and
+acceleration: :class:`ModelObserver`, a steady-state Kalman filter on the nominal plant
+(eq 16 through :func:`pam_gym.dynamics.derivative`, with the nominal spool lag) plus an
+unknown constant force ``d`` in eq 4, corrected each sample by the measured position
+and pressure; ``a = eq 4 (x, v, P) + d / M`` from its state. Why a model-based observer
+and not a kinematic one (a linear observer or filtered differentiator on the position
+alone): ``f`` contains ``-(c + mu Pg) a / M``, about -3000 1/s times the acceleration on
+the reconstructed plant, i.e. the equivalent control cancels the muscle's stiff
+mechanical damping (eigenvalue about -3200 1/s, at the 1 kHz loop's Nyquist rate). A
+kinematic estimate of ``a`` is either too noisy (every m/s^2 of error costs about 0.7
+V) or too late, and a late cancellation of that damping is positive feedback: in
+scratch runs a triple-pole position observer needed 400 Hz poles on the IDEAL plant and
+diverged at lab fidelity at any bandwidth. Why the force state ``d``: without it a 15 %
+stiffness mismatch shows up as a spurious ``a = d / M`` of tens of m/s^2 at rest and
+the law drives the valve to full fill. ``d`` starts at the value that balances eq 4 on
+the first readings (episodes start at rest).
+
+Valve lag. The law wants the spool opening ``u_des = (nu - f) / g`` over the next
+period, but the spool follows the command through a first-order lag (109 Hz on the lab
+rig, unmodelled in the third-order model). The command is the one that brings the
+spool from its estimated opening ``u_s`` to ``u_des`` in one period,
+``u = (u_des - d_s u_s) / (1 - d_s)``, ``d_s = exp(-2 pi f_v dt)`` (about 2 u_des - u_s
+at 109 Hz), clipped to +-u_max. Without it the law is unstable on the lab plant for
+the same reason as above: the lag times c/M is about 4 > 1. ``valve_bandwidth_hz =
+math.inf`` switches it (and the observer's lag) off.
+
+Integral and anti-windup (Slotine and Li, sec. 7.1): ``int e`` starts at the value that
+puts the first state on the surface (s = 0) and, with ``reinit_on_jump``, is reset the
+same way when the reference jumps (a change of x_ref that v_ref does not explain by
+more than ``JUMP_M``). While the command is saturated the surface is moved through the
+current state (int e set so that s = 0) instead of integrating: this is back-calculation
+onto the surface, and leaves no residual s to be worked off at the rate K afterwards.
+
+Tuning (not on the five evaluation experiments): scratch runs on the lab-fidelity
+reconstructed plant over the training family ``pam_gym.references.random_reference``
+seeds 100-115 (6 s each), score ``J = mean over smooth references of max|e| (mm) + mean
+over step references of RMS e (mm) + mean |u_k - u_{k-1}| (V)``, errors for t >= 0.5 s
+(the same score as :mod:`controllers.pid`). Grids: lambda in {10 .. 200} 1/s, K in
+{0, 50, 200, 500} m/s^3, phi in {0.05, 0.2, 1} m/s^2 and the observer's pressure
+process noise in {2, 5, 20} Pa; then a robustness check with the plant (not the
+nominal model) changed: M x2, Cf -15 %, k +15 %, Ps -10 % (mean error score over ten of
+the references: 0.79 nominal, 0.79, 1.00, 0.78, 0.85 mm). J is flat for lambda 60-160
+(1.94-1.95) and K 200-500; lambda = 80, K = 200, phi = 0.2 has the least chatter of the
+flat region (J = 1.944, 0.022 V/step). K = 0 is slightly worse (J = 1.956: the
+boundary-layer term adds K/phi = 1000 1/s^2 of gain on s). The observer's pressure
+process noise matters little from 2 to 50 Pa (J 1.944-1.948) but the chatter grows
+with it (0.021-0.086 V/step); 5 Pa is kept. The velocity and force process noises were
+not searched (1e-4 m/s, 0.05 N; 0.01-0.3 N gave the same J within 0.1 %). Earlier
+variants of this design, without the force state, the valve-lag inversion or the
+surface anti-windup, were unstable or overshot in the same runs, which is why those
+three parts exist.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from controllers.base import BaseController, gain
+from controllers.filters import Integrator
+from pam_gym._index import KAV, MU, PATM, PS, C, R, T
+from pam_gym._index import K as K_SPRING
+from pam_gym._index import M as MASS
+from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
+from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
+from pam_gym.observation import Measurement
+from pam_gym.params import PAMParams, resolve_params
+from pam_gym.valve import psi, spool_decay
+
+__all__ = ["SMC", "SMCGains", "ModelObserver", "third_order_model", "G_FLOOR"]
+
+#: Smallest input gain the SMC divides by, m/s^3 per V.
+G_FLOOR = 1.0
+#: A change of x_ref within one sample that v_ref does not explain by more than this is
+#: a jump (a step in the reference), m.
+JUMP_M = 1e-4
+
+
+def third_order_model(
+    x: float, v: float, a: float, pressure: float, p: np.ndarray
+) -> tuple[float, float, float]:
+    """The model x''' = f + g u: (f m/s^3, g_fill, g_vent m/s^3 per V).
+
+    :param x: contraction, m. :param v: velocity, m/s. :param a: acceleration, m/s^2.
+    :param pressure: absolute chamber pressure, Pa.
+    :param p: packed nominal parameters (:meth:`PAMParams.as_array`).
+    """
+    A = force_area(x, p)
+    dA = force_area_slope(x, p)
+    V = volume(x, p)
+    pg = pressure - p[PATM]
+    a_eff = A - p[MU] * v
+    f = (dA * v * pg - a_eff * pressure * A * v / V - p[C] * a - p[MU] * a * pg
+         - p[K_SPRING] * v) / p[MASS]
+    common = a_eff * p[R] * p[T] * p[KAV] / (p[MASS] * V)
+    g_fill = common * psi(p[PS], pressure, p)
+    g_vent = common * psi(pressure, p[PATM], p)
+    return f, g_fill, g_vent
+
+
+@njit(cache=True)
+def _predict(z: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: float,
+             p: np.ndarray) -> None:
+    """Advance the observer state z = [x, v, P, d, u_spool] over one period, in place.
+
+    The scheme of :func:`pam_gym.dynamics.advance` (RK4 sub-steps, command held, spool
+    lag exact, P clamped) on the plant's own right-hand side
+    :func:`pam_gym.dynamics.derivative`, plus the estimated force bias ``d`` (N, held
+    constant) in the equation of motion: M dv/dt = (eq 4) + d.
+    """
+    x, v, P, d, us = z[0], z[1], z[2], z[3], z[4]
+    bias = d / p[MASS]
+    if spool_half == 0.0:
+        us = u_cmd
+    full = spool_half * spool_half
+    for _ in range(n_sub):
+        um = u_cmd + (us - u_cmd) * spool_half
+        ub = u_cmd + (us - u_cmd) * full
+        k1x, k1v, k1p = derivative(x, v, P, us, p)
+        k2x, k2v, k2p = derivative(x + 0.5 * h * k1x, v + 0.5 * h * (k1v + bias),
+                                   P + 0.5 * h * k1p, um, p)
+        k3x, k3v, k3p = derivative(x + 0.5 * h * k2x, v + 0.5 * h * (k2v + bias),
+                                   P + 0.5 * h * k2p, um, p)
+        k4x, k4v, k4p = derivative(x + h * k3x, v + h * (k3v + bias), P + h * k3p, ub, p)
+        x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v) + h * bias
+        P = min(max(P + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p), p[PATM]), p[PS])
+        us = ub
+    z[0], z[1], z[2], z[4] = x, v, P, us
+
+
+class ModelObserver:
+    """State observer on the nominal plant with a force-bias state (a Kalman filter).
+
+    State ``z = [x m, v m/s, P Pa, d N]`` plus the spool opening (V, known from the
+    commands). ``d`` is an unknown constant force in eq 4 (M dv/dt = ... + d): it absorbs
+    what the nominal model gets wrong in the force balance (stiffness, payload weight,
+    friction), so that a mismatched model does not see a spurious acceleration
+    ``d / M`` at rest, which the equivalent control would amplify by about c / M
+    (2900 1/s). Each sample: correct ``z += L (y - [x, P])`` with the measured
+    contraction and absolute pressure, then, once the command is known, predict one period
+    with :func:`_predict` (the plant's own derivative on the NOMINAL parameters and the
+    nominal spool lag). ``L`` (4 x 2) is the steady-state Kalman gain of the predictor
+    linearised at mid-stroke (x = 15.88 mm, at rest, valve closed), for random-walk
+    process noise ``q_velocity_m_s`` on v, ``q_pressure_pa`` on P and ``q_force_n`` on d
+    per sample, and measurement noise ``position_std_m`` and ``pressure_std_pa``.
+
+    :param p: packed nominal parameters. :param dt_s: sample time, s.
+    :param q_velocity_m_s: m/s. :param q_pressure_pa: Pa. :param q_force_n: N.
+    :param position_std_m: m. :param pressure_std_pa: Pa.
+    :param valve_bandwidth_hz: nominal spool bandwidth, Hz (``math.inf``: no lag).
+    """
+
+    X_LIN_M = 15.88e-3  #: linearisation point, m (the paper's offset, mid-stroke)
+
+    def __init__(self, p: np.ndarray, dt_s: float, q_velocity_m_s: float,
+                 q_pressure_pa: float, q_force_n: float, position_std_m: float,
+                 pressure_std_pa: float, valve_bandwidth_hz: float) -> None:
+        from scipy.linalg import solve_discrete_are  # only needed here
+
+        self.p = p
+        self.n_sub, self.h = substeps_for(dt_s)
+        self.spool_half = spool_decay(0.5 * self.h, valve_bandwidth_hz)
+        x0 = self.X_LIN_M
+        z0 = np.array([x0, 0.0, equilibrium_pressure(x0, p), 0.0, 0.0])
+        jac = np.zeros((4, 4))
+        for i, eps in enumerate((1e-6, 1e-5, 10.0, 1e-2)):
+            zp, zm = z0.copy(), z0.copy()
+            zp[i] += eps
+            zm[i] -= eps
+            _predict(zp, 0.0, self.h, self.n_sub, 0.0, p)
+            _predict(zm, 0.0, self.h, self.n_sub, 0.0, p)
+            jac[:, i] = (zp[:4] - zm[:4]) / (2.0 * eps)
+        H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+        q = np.diag([1e-18, q_velocity_m_s**2, q_pressure_pa**2, q_force_n**2])
+        r = np.diag([position_std_m**2, pressure_std_pa**2])
+        cov = solve_discrete_are(jac.T, H.T, q, r)
+        self.gain = cov @ H.T @ np.linalg.inv(H @ cov @ H.T + r)
+        self.z = np.zeros(5)
+        self._primed = False
+
+    def reset(self) -> None:
+        """Forget the past; the next sample starts at rest on the readings, with the d
+        that balances eq 4 there."""
+        self._primed = False
+
+    def correct(self, x_meas: float, pressure: float) -> tuple[float, float, float, float]:
+        """Fuse one reading (m, Pa absolute) -> estimates (x m, v m/s, a m/s^2, d N)."""
+        z, p = self.z, self.p
+        if not self._primed:  # at rest: d balances eq 4 with a = v = 0
+            z[:] = (x_meas, 0.0, pressure, -p[MASS] * acceleration(x_meas, 0.0, pressure, p), 0.0)
+            self._primed = True
+        else:
+            z[:4] += self.gain @ np.array([x_meas - z[0], pressure - z[2]])
+            z[2] = min(max(z[2], p[PATM]), p[PS])
+        x, v, P, d = float(z[0]), float(z[1]), float(z[2]), float(z[3])
+        return x, v, acceleration(x, v, P, p) + d / p[MASS], d
+
+    @property
+    def spool(self) -> float:
+        """Estimated spool opening, expressed as the command it realises, V."""
+        return float(self.z[4])
+
+    def predict(self, u_v: float) -> None:
+        """Advance the estimate over one period with the command ``u_v`` (V) held."""
+        _predict(self.z, u_v, self.h, self.n_sub, self.spool_half, self.p)
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Settings of the integral SMC (tuned as described in the module docstring)."""
+
+    lam: float = gain(80.0, "1/s", doc="surface bandwidth lambda, NOT squared")
+    k_switch: float = gain(200.0, "m/s^3", "nonnegative", doc="switching gain K")
+    phi: float = gain(0.2, "m/s^2", doc="boundary layer of sat(s/phi)")
+    observer_q_velocity_m_s: float = gain(
+        1e-4, "m/s", doc="observer: velocity process noise per sample, 1 sigma"
+    )
+    observer_q_pressure_pa: float = gain(
+        5.0, "Pa", doc="observer: pressure process noise per sample, 1 sigma"
+    )
+    observer_q_force_n: float = gain(
+        0.05, "N", doc="observer: force-bias process noise per sample, 1 sigma"
+    )
+    observer_position_std_m: float = gain(
+        4.5e-6, "m", doc="observer: position reading noise, 1 sigma (lab: noise + quantum)"
+    )
+    observer_pressure_std_pa: float = gain(
+        300.0, "Pa", doc="observer: pressure reading noise, 1 sigma (lab)"
+    )
+    reinit_on_jump: bool = gain(
+        True, "", "bool", doc="re-initialise int e so that s = 0 at a reference jump"
+    )
+    valve_bandwidth_hz: float = gain(
+        109.0, "Hz", "positive_or_inf",
+        doc="nominal spool lag, inverted by the law and modelled by the observer (math.inf: none)",
+    )
+
+
+class SMC(BaseController):
+    """Integral sliding-mode controller with model-based equivalent control.
+
+    :param nominal_params: the model the controller believes in: a ``PAMParams``, a
+        preset name or a dict of overrides on ``reconstructed`` (default: reconstructed).
+    :param overrides: gains of :class:`SMCGains` (lam 1/s, k_switch m/s^3, phi m/s^2,
+        observer settings).
+    """
+
+    name = "smc"
+    Gains = SMCGains
+
+    def __init__(
+        self, nominal_params: PAMParams | str | Mapping[str, float] | None = None,
+        **overrides: float,
+    ) -> None:
+        super().__init__(**overrides)
+        self.nominal_params = resolve_params(nominal_params)
+        self._p = self.nominal_params.as_array()
+        self.last: dict[str, float] = {}
+
+    def _reset_state(self) -> None:
+        g = self.gains
+        self._obs = ModelObserver(
+            self._p, self.dt_s, g.observer_q_velocity_m_s, g.observer_q_pressure_pa,
+            g.observer_q_force_n, g.observer_position_std_m, g.observer_pressure_std_pa,
+            g.valve_bandwidth_hz,
+        )
+        self._ie = Integrator(self.dt_s)
+        self._spool_d = spool_decay(self.dt_s, g.valve_bandwidth_hz)
+        self._x_ref_prev: float | None = None
+        self.last = {}
+
+    def _control(self, m: Measurement) -> float:
+        g, p, lam = self.gains, self._p, self.gains.lam
+        pressure = min(max(m.p_meas + p[PATM], p[PATM]), p[PS])  # measured, nominal Patm
+        x, v, a, _ = self._obs.correct(m.x_meas, pressure)
+        e = x - m.x_ref
+        de = v - m.v_ref
+        dde = a - m.a_ref
+        jump = self._x_ref_prev is not None and abs(
+            m.x_ref - self._x_ref_prev - m.v_ref * self.dt_s
+        ) > JUMP_M
+        # the int e that puts the current state on the surface (s = 0)
+        ie_surface = -(dde + 3.0 * lam * de + 3.0 * lam**2 * e) / lam**3
+        if self._x_ref_prev is None or (jump and g.reinit_on_jump):
+            self._ie.reset(ie_surface - e * self.dt_s)  # Slotine: start on the surface
+        self._x_ref_prev = m.x_ref
+        s = dde + 3.0 * lam * de + 3.0 * lam**2 * e + lam**3 * self._ie.peek(e)
+        f, g_fill, g_vent = third_order_model(x, v, a, pressure, p)
+        nu = m.j_ref - 3.0 * lam * dde - 3.0 * lam**2 * de - lam**3 * e
+        nu -= g.k_switch * min(max(s / g.phi, -1.0), 1.0)
+        demand = nu - f  # sign of demand = sign of u: picks the valve branch
+        g_u = max(g_fill if demand >= 0.0 else g_vent, G_FLOOR)
+        u_des = demand / g_u  # the opening the law wants over the next period
+        # valve-lag inversion: the command that brings the spool to u_des in one period
+        u_raw = (u_des - self._spool_d * self._obs.spool) / (1.0 - self._spool_d)
+        if abs(u_raw) > self.u_max_v:  # anti-windup: move the surface through the state
+            self._ie.reset(ie_surface)
+        ie = self._ie.step(e, hold=abs(u_raw) > self.u_max_v)
+        u = self.clip_volts(u_raw)
+        self._obs.predict(u)
+        self.last = {"e": e, "de": de, "dde": dde, "ie": ie, "s": s, "f": f, "g": g_u,
+                     "u_des": u_des, "u": u}
+        return u
