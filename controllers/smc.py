@@ -101,7 +101,7 @@ from controllers.filters import Integrator
 from pam_gym._index import KAV, MU, PATM, PS, C, R, T
 from pam_gym._index import K as K_SPRING
 from pam_gym._index import M as MASS
-from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
+from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
 from pam_gym.observation import Measurement
 from pam_gym.params import PAMParams, resolve_params
@@ -143,30 +143,13 @@ def _predict(z: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: floa
              p: np.ndarray) -> None:
     """Advance the observer state z = [x, v, P, d, u_spool] over one period, in place.
 
-    The scheme of :func:`pam_gym.dynamics.advance` (RK4 sub-steps, command held, spool
-    lag exact, P clamped) on the plant's own right-hand side
-    :func:`pam_gym.dynamics.derivative`, plus the estimated force bias ``d`` (N, held
-    constant) in the equation of motion: M dv/dt = (eq 4) + d.
+    The plant's own integrator :func:`pam_gym.dynamics.advance` (RK4 sub-steps, command
+    held, spool lag exact, P clamped) on the NOMINAL parameters, with the estimated force
+    bias ``d`` (N, held constant) added to the equation of motion: M dv/dt = (eq 4) + d.
     """
-    x, v, P, d, us = z[0], z[1], z[2], z[3], z[4]
-    bias = d / p[MASS]
-    if spool_half == 0.0:
-        us = u_cmd
-    full = spool_half * spool_half
-    for _ in range(n_sub):
-        um = u_cmd + (us - u_cmd) * spool_half
-        ub = u_cmd + (us - u_cmd) * full
-        k1x, k1v, k1p = derivative(x, v, P, us, p)
-        k2x, k2v, k2p = derivative(x + 0.5 * h * k1x, v + 0.5 * h * (k1v + bias),
-                                   P + 0.5 * h * k1p, um, p)
-        k3x, k3v, k3p = derivative(x + 0.5 * h * k2x, v + 0.5 * h * (k2v + bias),
-                                   P + 0.5 * h * k2p, um, p)
-        k4x, k4v, k4p = derivative(x + h * k3x, v + h * (k3v + bias), P + h * k3p, ub, p)
-        x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v) + h * bias
-        P = min(max(P + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p), p[PATM]), p[PS])
-        us = ub
-    z[0], z[1], z[2], z[4] = x, v, P, us
+    state = np.array([z[0], z[1], z[2], z[4]])
+    advance(state, u_cmd, h, n_sub, spool_half, p, z[3] / p[MASS])
+    z[0], z[1], z[2], z[4] = state[0], state[1], state[2], state[3]
 
 
 class ModelObserver:

@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from pam_gym._index import K, PATM, PS
+from pam_gym._index import PATM, PS, K
 from pam_gym.chamber import pressure_rate
 from pam_gym.muscle import acceleration, force_area
 
@@ -30,7 +30,6 @@ __all__ = [
     "derivative",
     "rhs",
     "advance",
-    "advance_batch",
     "equilibrium_pressure",
     "substeps_for",
 ]
@@ -65,11 +64,15 @@ def rhs(y: np.ndarray, u_cmd: float, p: np.ndarray, spool_tau_s: float = 0.0) ->
 
 
 @njit(cache=True, inline="always")
-def _rk4_substep(x, v, P, ua, um, ub, h, p):
+def _rk4_substep(x, v, P, ua, um, ub, h, p, bias):
     k1x, k1v, k1p = derivative(x, v, P, ua, p)
+    k1v += bias
     k2x, k2v, k2p = derivative(x + 0.5 * h * k1x, v + 0.5 * h * k1v, P + 0.5 * h * k1p, um, p)
+    k2v += bias
     k3x, k3v, k3p = derivative(x + 0.5 * h * k2x, v + 0.5 * h * k2v, P + 0.5 * h * k2p, um, p)
+    k3v += bias
     k4x, k4v, k4p = derivative(x + h * k3x, v + h * k3v, P + h * k3p, ub, p)
+    k4v += bias
     x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
     v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     P = P + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
@@ -78,7 +81,7 @@ def _rk4_substep(x, v, P, ua, um, ub, h, p):
 
 @njit(cache=True)
 def advance(state: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: float,
-            p: np.ndarray) -> bool:
+            p: np.ndarray, accel_bias: float = 0.0) -> bool:
     """Advance one control period in place: ``n_sub`` RK4 sub-steps of ``h`` seconds.
 
     :param state: [x m, v m/s, P Pa, u_spool V], updated in place.
@@ -86,6 +89,8 @@ def advance(state: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: f
     :param h: sub-step, s. :param n_sub: number of sub-steps.
     :param spool_half: exp(-h / (2 tau)) of the spool lag; 0 for no lag.
     :param p: packed parameters.
+    :param accel_bias: constant acceleration added to eq 4, m/s^2 (0 for the plant; an
+        observer uses it for an estimated force bias d / M).
     :return: True when every state value is finite.
     """
     x, v, P, us = state[0], state[1], state[2], state[3]
@@ -95,23 +100,10 @@ def advance(state: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: f
     for _ in range(n_sub):
         um = u_cmd + (us - u_cmd) * spool_half
         ub = u_cmd + (us - u_cmd) * full
-        x, v, P = _rk4_substep(x, v, P, us, um, ub, h, p)
+        x, v, P = _rk4_substep(x, v, P, us, um, ub, h, p, accel_bias)
         us = ub
     state[0], state[1], state[2], state[3] = x, v, P, us
     return math.isfinite(x) and math.isfinite(v) and math.isfinite(P)
-
-
-@njit(cache=True, parallel=True)
-def advance_batch(states: np.ndarray, u_cmd: np.ndarray, h: float, n_sub: int,
-                  spool_half: np.ndarray, p: np.ndarray, ok: np.ndarray) -> None:
-    """:func:`advance` for a batch, one row per environment, in parallel.
-
-    :param states: (n, 4) states, updated in place. :param u_cmd: (n,) commands, V.
-    :param spool_half: (n,) spool factors. :param p: (n, n_params) packed parameters.
-    :param ok: (n,) bool, set to whether each row stayed finite.
-    """
-    for i in prange(states.shape[0]):
-        ok[i] = advance(states[i], u_cmd[i], h, n_sub, spool_half[i], p[i])
 
 
 @njit(cache=True)

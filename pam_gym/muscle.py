@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pam_gym._index import B, C, K, L0, M, MU, N, PATM
+from pam_gym._index import L0, MU, PATM, B, C, K, M, N
 
 __all__ = ["length", "volume", "force_area", "force_area_slope", "force", "acceleration"]
 
