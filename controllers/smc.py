@@ -182,7 +182,7 @@ class ModelObserver:
         from scipy.linalg import solve_discrete_are  # only needed here
 
         self.p = p
-        self.n_sub, self.h = substeps_for(dt_s)
+        self.n_sub, self.h = substeps_for(dt_s, p)
         self.spool_half = spool_decay(0.5 * self.h, valve_bandwidth_hz)
         x0 = self.X_LIN_M
         z0 = np.array([x0, 0.0, equilibrium_pressure(x0, p), 0.0, 0.0])

@@ -9,7 +9,11 @@ control period, split into ``n_sub`` equal sub-steps, the pressure clamped to
 stiff in its mechanical mode (eigenvalue about -3173 1/s at mid-stroke, up to about -4050
 1/s at supply pressure), which caps the stable RK4 step at 0.69 ms over the workspace, so
 RK4 at 1 ms diverges; two 0.5 ms sub-steps per 1 ms sample are stable everywhere and
-match a tight LSODA solution to a few nm and well under 1 Pa (tests/test_integrator.py).
+match a tight LSODA solution to about 10 nm and well under 1 Pa
+(tests/test_integrator.py). The sub-step also follows the plant: the fastest mode is
+about (c + mu (Ps - Patm)) / M, so a plant with more friction or less mass gets shorter
+sub-steps (:func:`max_stable_substep`; ``geometry_fixed``'s mu = 15.1 mm s needs 7 per
+millisecond), never more than 75 % of RK4's real-axis stability limit.
 The spool's first-order lag is integrated exactly: within a sub-step of length h the
 spool is u_cmd + (u0 - u_cmd) exp(-t / tau), evaluated at the RK4 stage times.
 """
@@ -21,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pam_gym._index import PATM, PS, K
+from pam_gym._index import MU, PATM, PS, C, K, M
 from pam_gym.chamber import pressure_rate
 from pam_gym.muscle import acceleration, force_area
 
@@ -32,10 +36,15 @@ __all__ = [
     "advance",
     "equilibrium_pressure",
     "substeps_for",
+    "max_stable_substep",
 ]
 
 #: Longest integration sub-step, s: below RK4's 0.69 ms stability limit with margin.
 MAX_SUBSTEP_S = 0.5e-3
+#: RK4's stability limit on the negative real axis: |1 + z + z^2/2 + z^3/6 + z^4/24| = 1.
+RK4_REAL_LIMIT = 2.7853
+#: Fraction of that limit a sub-step may use.
+STABILITY_FRACTION = 0.75
 
 
 @njit(cache=True, inline="always")
@@ -115,10 +124,29 @@ def equilibrium_pressure(x: float, p: np.ndarray) -> float:
     return p[PATM] + p[K] * x / force_area(x, p)
 
 
-def substeps_for(period_s: float) -> tuple[int, float]:
-    """Number and length (s) of equal sub-steps, none longer than ``MAX_SUBSTEP_S``.
+def max_stable_substep(p: np.ndarray) -> float:
+    """Longest RK4 sub-step that stays stable on this plant, with margin, s.
 
-    :param period_s: control period, s.
+    The fastest mode is the mass damped by viscous and pressure friction, at most
+    lambda = (c + mu (Ps - Patm)) / M (eq 4 at supply pressure; -4051 1/s for
+    ``reconstructed``, within 0.4 % of the Jacobian's -4038). The sub-step is
+    ``STABILITY_FRACTION * RK4_REAL_LIMIT / lambda``, capped at ``MAX_SUBSTEP_S``.
+
+    :param p: packed parameters.
     """
-    n = max(1, math.ceil(period_s / MAX_SUBSTEP_S - 1e-9))
+    rate = (p[C] + p[MU] * (p[PS] - p[PATM])) / p[M]
+    return min(MAX_SUBSTEP_S, STABILITY_FRACTION * RK4_REAL_LIMIT / rate)
+
+
+def substeps_for(period_s: float, p: np.ndarray | None = None) -> tuple[int, float]:
+    """Number and length (s) of equal sub-steps of one control period.
+
+    None is longer than ``MAX_SUBSTEP_S`` nor, given the plant, than
+    :func:`max_stable_substep`.
+
+    :param period_s: control period, s. :param p: packed parameters (None: only the
+        0.5 ms cap, right for ``reconstructed``).
+    """
+    h_max = MAX_SUBSTEP_S if p is None else max_stable_substep(p)
+    n = max(1, math.ceil(period_s / h_max - 1e-9))
     return n, period_s / n

@@ -349,7 +349,8 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``params``: None (preset ``reconstructed``), a preset name, a dict of overrides
       (``{"M": 0.9}``, SI units) or a ``PAMParams``.
     - ``control_hz``: control rate, Hz, in (0, 10000] (default 1000). The action is held
-      over ``substeps_for(1 / control_hz)`` RK4 sub-steps of at most 0.5 ms.
+      over ``substeps_for(1 / control_hz, p)`` RK4 sub-steps of at most 0.5 ms
+      (shorter for a stiffer plant: ``pam_gym.dynamics.max_stable_substep``).
     - ``randomize``: False (default), True (the default ranges of
       ``pam_gym.randomization``: payload, stiffness, supply pressure, discharge
       coefficient, temperature, sensor noise) or a ``DomainRandomization``; drawn at
@@ -523,8 +524,9 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         self.lab = episode.lab
         self._has_noise = episode.has_noise
         s = self._settings
-        configure(self._sim, episode.lab, s.control_hz, s.reward_weights, episode.n_steps)
         self._p[:] = episode.params.as_array()
+        configure(self._sim, self._p, episode.lab, s.control_hz, s.reward_weights,
+                  episode.n_steps)
         ref = episode.reference
         self._breaks = np.array(ref.breaks)  # private writable copies (one numba type)
         self._coefs = np.array(ref.coefs)

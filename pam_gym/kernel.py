@@ -97,6 +97,7 @@ NONFINITE = 16  #: the integration produced a non-finite state
 
 def configure(
     sim: np.ndarray,
+    p: np.ndarray,
     lab: LabConfig,
     control_hz: float,
     reward_weights: tuple[float, float],
@@ -105,13 +106,14 @@ def configure(
     """Write the per-episode constants of one env into its ``sim`` vector.
 
     :param sim: the env's state vector (N_SIM,), float64, written in place.
+    :param p: packed parameters of this episode's plant (they set the sub-step).
     :param lab: the lab elements of this episode.
     :param control_hz: control rate, Hz.
     :param reward_weights: (w_u, w_du), dimensionless.
     :param n_steps: episode length, steps.
     """
     dt = 1.0 / control_hz
-    n_sub, h = substeps_for(dt)
+    n_sub, h = substeps_for(dt, p)
     sim[DT] = dt
     sim[RATE] = control_hz
     sim[H] = h

@@ -296,8 +296,9 @@ class PAMTrackVectorEnv(VectorEnv):
     def _install(self, i: int, episode: Episode) -> None:
         """Write env i's new episode into the batched arrays."""
         s = self._settings
-        configure(self._sims[i], episode.lab, s.control_hz, s.reward_weights, episode.n_steps)
         self._params[i] = episode.params.as_array()
+        configure(self._sims[i], self._params[i], episode.lab, s.control_hz, s.reward_weights,
+                  episode.n_steps)
         ref = episode.reference
         nb, nk, ns = ref.breaks.shape[0], ref.coefs.shape[0], ref.sines.shape[0]
         self._ensure_capacity(nb, nk, ns)

@@ -359,3 +359,17 @@ def test_no_spool_lag_applies_the_command_at_once() -> None:
     state = np.array([x, 0.0, equilibrium_pressure(x, PA), -2.0])
     assert advance(state, 1.0, H_SUB, N_SUB, 0.0, PA)
     assert state[3] == 1.0
+
+
+def test_friction_heavy_plant_gets_substeps_within_rk4_stability() -> None:
+    # geometry_fixed (mu = 15.1 mm s): (c + mu Pg_supply) / M = 14.3e3 1/s needs h < 0.195 ms.
+    p = preset("geometry_fixed").as_array()
+    n, h = substeps_for(1e-3, p)
+    rate = (1.31e3 + 15.1e-3 * 340e3) / 0.45
+    assert h * rate <= 0.75 * 2.7853 + 1e-12 and n == 7
+    assert substeps_for(1e-3, preset().as_array()) == (2, 0.5e-3)
+    # and the plant driven with full fill, then full vent, stays finite and in range
+    state = np.array([0.0, 0.0, preset("geometry_fixed").Patm, 0.0])
+    for k in range(3000):
+        assert advance(state, 2.5 if k < 1500 else -2.5, h, n, 0.0, p)
+        assert -1e-3 < state[0] < 0.04
