@@ -6,22 +6,34 @@ its own ``np_random``; pass a ``DomainRandomization`` to change the ranges, or u
 :meth:`DomainRandomization.sample` on its own (e.g. for a robustness study) with any
 ``numpy.random.Generator``.
 
-======================  ===================  ==========================================
-field                   default range        what it draws
-======================  ===================  ==========================================
-``mass_kg``             0.45 .. 1.35 kg      payload mass M, absolute (nominal 0.45 kg)
-``stiffness_scale``     x0.8 .. x1.2         factor on the stiffness k
-``supply_pressure_pa``  391.3 .. 491.3 kPa   supply pressure Ps, absolute (nominal 441.3)
-``discharge_scale``     x0.85 .. x1.15       factor on the discharge coefficient Cf
-``temperature_k``       283 .. 308 K         air temperature T, absolute (nominal 293.15)
-``position_noise_scale``  x0.5 .. x2         factor on the position noise (1 sigma)
-``pressure_noise_scale``  x0.5 .. x2         factor on the pressure noise (1 sigma)
-======================  ===================  ==========================================
+==========================  ===================  ======================================
+field                       default range        what it draws
+==========================  ===================  ======================================
+``mass_kg``                 0.45 .. 1.35 kg      payload mass M, absolute (nominal 0.45 kg)
+``stiffness_scale``         x0.8 .. x1.2         factor on the stiffness k
+``supply_pressure_pa``      391.3 .. 491.3 kPa   supply pressure Ps, absolute (nominal 441.3)
+``discharge_scale``         x0.85 .. x1.15       factor on the discharge coefficient Cf
+``temperature_k``           283 .. 308 K         air temperature T, absolute (nominal 293.15)
+``position_noise_scale``    x0.5 .. x2           factor on the position noise (1 sigma)
+``pressure_noise_scale``    x0.5 .. x2           factor on the pressure noise (1 sigma)
+``damping_scale``           None (off)           factor on the viscous damping c
+``friction_scale``          None (off)           factor on the pressure friction mu
+``valve_bandwidth_hz``      None (off)           valve spool bandwidth, Hz, absolute
+``position_quantum_scale``  None (off)           factor on the position quantum
+``pressure_quantum_scale``  None (off)           factor on the pressure quantum
+==========================  ===================  ======================================
 
 Every value is uniform on its range, drawn in the order of the table (one
 ``rng.uniform(low, high)`` call each); a field set to ``None`` is not randomised and
 draws nothing. "Factor" fields multiply the value of the plant or lab they are given;
 the others replace it.
+
+The last five fields are off by default, so ``randomize=True`` (training) draws exactly
+the first seven; they exist for robustness studies (:mod:`eval.robustness`). They come
+last in the draw order, so switching them on leaves the first seven draws of a seed
+unchanged. Upper limit to keep in mind for ``damping_scale``: the env's fixed-step RK4
+(0.5 ms sub-steps) goes unstable at about x1.9 on the 0.45 kg plant (the stiff
+mechanical mode, eigenvalue about -(c + mu Pg) / M, MODEL.md section 2).
 """
 
 from __future__ import annotations
@@ -50,9 +62,16 @@ _TARGETS: dict[str, tuple[str, str]] = {
     "temperature_k": ("T", "absolute"),
     "position_noise_scale": ("position_noise_m", "scale"),
     "pressure_noise_scale": ("pressure_noise_pa", "scale"),
+    # off by default (robustness studies); appended so that existing seeds reproduce
+    "damping_scale": ("c", "scale"),
+    "friction_scale": ("mu", "scale"),
+    "valve_bandwidth_hz": ("valve_bandwidth_hz", "absolute"),
+    "position_quantum_scale": ("position_quantum_m", "scale"),
+    "pressure_quantum_scale": ("pressure_quantum_pa", "scale"),
 }
 _PLANT_FIELDS = ("mass_kg", "stiffness_scale", "supply_pressure_pa", "discharge_scale",
-                 "temperature_k")
+                 "temperature_k", "damping_scale", "friction_scale")
+_LAB_FIELDS = tuple(name for name in _TARGETS if name not in _PLANT_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -66,6 +85,11 @@ class DomainRandomization:
     :param temperature_k: air temperature T, K, or None.
     :param position_noise_scale: factor on the position noise std, or None.
     :param pressure_noise_scale: factor on the pressure noise std, or None.
+    :param damping_scale: factor on the viscous damping c, or None (default).
+    :param friction_scale: factor on the pressure friction mu, or None (default).
+    :param valve_bandwidth_hz: valve spool bandwidth, Hz (absolute), or None (default).
+    :param position_quantum_scale: factor on the position quantum, or None (default).
+    :param pressure_quantum_scale: factor on the pressure quantum, or None (default).
     :raises ValueError: a range that is not two finite numbers with 0 < low <= high.
     """
 
@@ -76,6 +100,11 @@ class DomainRandomization:
     temperature_k: Range | None = (283.0, 308.0)
     position_noise_scale: Range | None = (0.5, 2.0)
     pressure_noise_scale: Range | None = (0.5, 2.0)
+    damping_scale: Range | None = None
+    friction_scale: Range | None = None
+    valve_bandwidth_hz: Range | None = None
+    position_quantum_scale: Range | None = None
+    pressure_quantum_scale: Range | None = None
 
     def __post_init__(self) -> None:
         for name in _TARGETS:
@@ -98,29 +127,21 @@ class DomainRandomization:
         return {name: getattr(self, name) for name in _TARGETS}
 
     def sample_params(self, rng: np.random.Generator, params: PAMParams) -> PAMParams:
-        """Draw a plant: M, k, Ps, Cf and T from their ranges (in that order), rest as given.
+        """Draw a plant only: M, k, Ps, Cf, T, c, mu from their ranges (table order).
 
         :param rng: the only source of randomness.
         :param params: the nominal plant that the scale factors multiply.
         :raises ValueError: the drawn plant is not physical (see :meth:`check`).
         """
-        overrides: dict[str, float] = {}
-        for name in _PLANT_FIELDS:
-            value = self._draw(rng, name, params)
-            if value is not None:
-                overrides[_TARGETS[name][0]] = value
+        overrides = self._draw_all(rng, _PLANT_FIELDS, params)
         return resolve_params(params, overrides) if overrides else params
 
     def sample_lab(self, rng: np.random.Generator, lab: LabConfig) -> LabConfig:
-        """Draw the sensor noise: position then pressure noise factors.
+        """Draw the lab only: the noise factors, then bandwidth and quanta (table order).
 
         :param rng: the only source of randomness. :param lab: the nominal lab.
         """
-        changes: dict[str, float] = {}
-        for name in ("position_noise_scale", "pressure_noise_scale"):
-            value = self._draw(rng, name, lab)
-            if value is not None:
-                changes[_TARGETS[name][0]] = value
+        changes = self._draw_all(rng, _LAB_FIELDS, lab)
         return lab.replace(**changes) if changes else lab
 
     def sample(
@@ -129,7 +150,7 @@ class DomainRandomization:
         params: PAMParams | None = None,
         lab: LabConfig | None = None,
     ) -> tuple[PAMParams, LabConfig]:
-        """Draw one episode's plant and lab (plant first, then sensors; module docs).
+        """Draw one episode's plant and lab, every field in the table's order (module docs).
 
         :param rng: the only source of randomness (e.g. the env's ``np_random``).
         :param params: nominal plant; None = preset ``reconstructed``.
@@ -143,12 +164,20 @@ class DomainRandomization:
             )
         params = resolve_params(params)
         lab = LabConfig.lab() if lab is None else lab
-        return self.sample_params(rng, params), self.sample_lab(rng, lab)
+        overrides: dict[str, float] = {}
+        changes: dict[str, float] = {}
+        for name in _TARGETS:  # the table's order, plant and lab fields interleaved
+            value = self._draw(rng, name, params if name in _PLANT_FIELDS else lab)
+            if value is not None:
+                target = overrides if name in _PLANT_FIELDS else changes
+                target[_TARGETS[name][0]] = value
+        return (resolve_params(params, overrides) if overrides else params,
+                lab.replace(**changes) if changes else lab)
 
     def check(self, params: PAMParams) -> None:
         """Fail now if some plant inside the ranges is not physical.
 
-        Builds every corner of the plant ranges (the extremes of M, k, Ps, Cf, T) around
+        Builds every corner of the plant ranges (the extremes of M, k, Ps, Cf, T, c, mu) around
         ``params`` and validates it.
 
         :param params: the nominal plant the env will randomise.
@@ -172,6 +201,15 @@ class DomainRandomization:
                     f"domain randomisation reaches an impossible plant at {described}: "
                     f"{err}. Narrow that range."
                 ) from None
+
+    def _draw_all(self, rng: np.random.Generator, names: Sequence[str],
+                  base: object) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for name in names:
+            value = self._draw(rng, name, base)
+            if value is not None:
+                out[_TARGETS[name][0]] = value
+        return out
 
     def _draw(self, rng: np.random.Generator, name: str, base: object) -> float | None:
         bounds = getattr(self, name)
@@ -200,7 +238,7 @@ def _check_range(name: str, value: Sequence[float]) -> Range:
     if low <= 0.0:
         raise ValueError(
             f"domain randomisation {name} = ({low}, {high}) must be > 0 throughout "
-            "(masses, pressures, temperatures and factors are positive)"
+            "(masses, pressures, temperatures, bandwidths and factors are positive)"
         )
     return (low, high)
 

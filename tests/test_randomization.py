@@ -22,6 +22,11 @@ def test_default_ranges_are_the_documented_ones():
         "temperature_k": (283.0, 308.0),
         "position_noise_scale": (0.5, 2.0),
         "pressure_noise_scale": (0.5, 2.0),
+        "damping_scale": None,
+        "friction_scale": None,
+        "valve_bandwidth_hz": None,
+        "position_quantum_scale": None,
+        "pressure_quantum_scale": None,
     }
 
 
