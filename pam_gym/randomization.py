@@ -31,9 +31,9 @@ the others replace it.
 The last five fields are off by default, so ``randomize=True`` (training) draws exactly
 the first seven; they exist for robustness studies (:mod:`eval.robustness`). They come
 last in the draw order, so switching them on leaves the first seven draws of a seed
-unchanged. Upper limit to keep in mind for ``damping_scale``: the env's fixed-step RK4
-(0.5 ms sub-steps) goes unstable at about x1.9 on the 0.45 kg plant (the stiff
-mechanical mode, eigenvalue about -(c + mu Pg) / M, MODEL.md section 2).
+unchanged. A larger ``damping_scale`` or ``friction_scale``, or a lighter mass, makes the
+plant stiffer: the env then takes more RK4 sub-steps per period
+(:func:`pam_gym.dynamics.max_stable_substep`) and runs slower.
 """
 
 from __future__ import annotations

@@ -1,0 +1,325 @@
+"""Where a study's cases run: this process, local worker processes, or Ray.
+
+Every executor does one thing: call a picklable, module-level function on each item of a
+list and yield ``(index, outcome)`` pairs as they finish (in completion order, not input
+order). ``outcome`` is the function's return value, or a :class:`LostCase` when the
+machinery (not the function) failed: a worker process died, a Ray task was lost. The
+function is expected to catch its own exceptions (``eval.robustness.run_case`` does and
+returns a row with the error), so a :class:`LostCase` always means "not computed".
+
+=============  ==============================================================================
+executor       what runs where
+=============  ==============================================================================
+``local``      ``workers = 1``: this process, one item after the other (no subprocess;
+               tracebacks and debuggers work). ``workers >= 2``:
+               ``concurrent.futures.ProcessPoolExecutor`` with that many processes, started
+               with the ``spawn`` method (a child forked from a parent that runs threads,
+               as numba, tqdm or torch may, can deadlock; spawned workers load the
+               compiled kernels from numba's on-disk cache). Workers ignore Ctrl-C (the
+               parent cancels what has not started) and exit within a second if the
+               parent is killed
+``ray``        Ray tasks (``num_cpus=1``, one retry if a worker dies): on a local Ray
+               started for the run (``ray.init(num_cpus=workers)``, shut down at the end)
+               or, with ``address``, an existing cluster (``ray.init(address=...)``, left
+               running). The cluster's nodes need pam-gym installed (the same version) so
+               that the tasks can import it. Optional: ``pip install 'ray[default]>=2.9'``
+=============  ==============================================================================
+
+Work is kept at two items per worker in flight, so results stream back as they finish
+and an interrupted run has little queued work to cancel. A function registered at run
+time (e.g. a controller registered in a script) exists only in this process: worker
+processes and Ray tasks import the packages afresh, so register it in an importable
+module or an entry point, or run with one local worker.
+
+Every executor gives the same results for the same items: an item is a pure function of its
+inputs (the tests hold the robustness study to that).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "InlineExecutor",
+    "LostCase",
+    "ProcessExecutor",
+    "RayExecutor",
+    "default_workers",
+    "make_executor",
+    "ray_available",
+]
+
+#: Names accepted by :func:`make_executor`.
+EXECUTORS: tuple[str, ...] = ("local", "ray")
+
+#: Object store of a local Ray started for a run, bytes: results are small rows, and the
+#: machine is shared (Ray's default is 30 % of the RAM).
+_RAY_OBJECT_STORE_BYTES = 200 * 1024**2
+
+
+@dataclass(frozen=True)
+class LostCase:
+    """An item that was not computed because the executor failed (not the function).
+
+    :param message: one line: what happened (e.g. "a worker process died")
+    """
+
+    message: str
+
+
+def default_workers() -> int:
+    """All the cores this process may run on (``os.sched_getaffinity``, else ``cpu_count``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def ray_available() -> bool:
+    """True when ``import ray`` works."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class Executor:
+    """Base class: ``with make_executor(...) as ex: for i, out in ex.map_unordered(f, xs)``."""
+
+    name = "executor"
+    workers = 1
+
+    def map_unordered(self, fn: Callable[[Any], Any],
+                      items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index into items, fn(item) or LostCase)`` as each item finishes."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release workers (idempotent)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def describe(self) -> str:
+        """One line for logs and reports, e.g. ``local, 2 worker processes``."""
+        return self.name
+
+
+class InlineExecutor(Executor):
+    """Run every item in this process, in order."""
+
+    name = "inline"
+
+    def map_unordered(self, fn, items):
+        for i, item in enumerate(items):
+            yield i, fn(item)
+
+    def describe(self) -> str:
+        return "local, in this process (1 worker)"
+
+
+def _exit_with_parent(parent: int) -> None:
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent:  # the parent was killed: nobody wants our results
+            os._exit(1)
+
+
+def _worker_init() -> None:
+    # Ctrl-C goes to the whole process group: let the parent alone decide what stops.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A parent killed with SIGKILL leaves its workers blocked on the task queue.
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    # One core per worker: keep BLAS / torch (RL controllers) from oversubscribing.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+class ProcessExecutor(Executor):
+    """``ProcessPoolExecutor`` over ``workers`` spawned processes.
+
+    :param workers: number of processes (>= 1)
+    :param start_method: ``"spawn"`` (default) or ``"forkserver"``
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int, start_method: str = "spawn") -> None:
+        self.workers = workers
+        self.start_method = start_method
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            ctx = multiprocessing.get_context(self.start_method)
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                             initializer=_worker_init)
+        return self._pool
+
+    def map_unordered(self, fn, items):
+        pool = self._get_pool()
+        queue = iter(enumerate(items))
+        running: dict[Future, int] = {}
+
+        broken: list[tuple[int, LostCase]] = []
+
+        def fill() -> None:
+            while len(running) < 2 * self.workers and not broken:
+                try:
+                    i, item = next(queue)
+                except StopIteration:
+                    return
+                try:
+                    running[pool.submit(fn, item)] = i
+                except BrokenProcessPool as err:  # every later item is lost too
+                    lost = LostCase(f"BrokenProcessPool: {err}")
+                    broken.extend([(i, lost)] + [(j, lost) for j, _ in queue])
+
+        try:
+            fill()
+            while running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = running.pop(fut)
+                    try:
+                        yield i, fut.result()
+                    except Exception as err:  # noqa: BLE001  (the pool broke, not fn)
+                        yield i, LostCase(f"{type(err).__name__}: {err}".strip())
+                fill()
+            yield from broken
+        finally:
+            for fut in running:
+                fut.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def describe(self) -> str:
+        return f"local, {self.workers} worker processes ({self.start_method})"
+
+
+class RayExecutor(Executor):
+    """Ray tasks, on a local Ray started here or on the cluster at ``address``.
+
+    :param workers: CPUs of the local Ray (ignored with ``address``: the cluster's size
+        decides)
+    :param address: an existing cluster (``"auto"``, ``"ray://host:10001"``, ...), or None
+    :raises ValueError: Ray is not installed
+    """
+
+    name = "ray"
+
+    def __init__(self, workers: int, address: str | None = None) -> None:
+        if not ray_available():
+            raise ValueError(
+                "--executor ray needs Ray, which is not installed; pip install "
+                "'ray[default]>=2.9' (or use --executor local)"
+            )
+        self.workers = workers
+        self.address = address
+        self._started = False
+        self._ray: Any = None
+
+    def _init(self) -> Any:
+        if self._ray is not None:
+            return self._ray
+        import ray
+
+        if not ray.is_initialized():
+            if self.address:
+                ray.init(address=self.address, logging_level=logging.WARNING)
+            else:
+                ray.init(num_cpus=self.workers, include_dashboard=False,
+                         object_store_memory=_RAY_OBJECT_STORE_BYTES,
+                         logging_level=logging.WARNING)
+                self._started = True
+        self._ray = ray
+        return ray
+
+    def map_unordered(self, fn, items):
+        ray = self._init()
+        remote = ray.remote(num_cpus=1, max_retries=1)(fn)
+        limit = 2 * max(1, int(ray.cluster_resources().get("CPU", self.workers)))
+        queue = iter(enumerate(items))
+        running: dict[Any, int] = {}
+
+        def fill() -> None:
+            while len(running) < limit:
+                try:
+                    i, item = next(queue)
+                except StopIteration:
+                    return
+                running[remote.remote(item)] = i
+
+        try:
+            fill()
+            while running:
+                done, _ = ray.wait(list(running), num_returns=1)
+                for ref in done:
+                    i = running.pop(ref)
+                    try:
+                        yield i, ray.get(ref)
+                    except Exception as err:  # noqa: BLE001  (a lost task, not fn)
+                        text = " ".join(str(err).split())[:300]
+                        yield i, LostCase(f"{type(err).__name__}: {text}")
+                fill()
+        finally:
+            for ref in running:
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception:  # noqa: BLE001, S110  (best effort on the way out)
+                    pass
+
+    def close(self) -> None:
+        if self._ray is not None and self._started:
+            self._ray.shutdown()
+        self._ray = None
+        self._started = False
+
+    def describe(self) -> str:
+        where = f"cluster at {self.address}" if self.address else f"local Ray, {self.workers} CPUs"
+        return f"ray, {where}"
+
+
+def make_executor(executor: str = "local", workers: int | None = None,
+                  address: str | None = None) -> Executor:
+    """An executor by name (see the module table).
+
+    :param executor: ``"local"`` or ``"ray"``
+    :param workers: processes / CPUs (>= 1); None: :func:`default_workers`
+    :param address: Ray cluster address (``executor="ray"`` only)
+    :raises ValueError: an unknown name, workers < 1, an address without Ray, Ray missing
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(
+            f"workers = {workers!r} must be an integer >= 1 (default: all "
+            f"{default_workers()} cores)"
+        )
+    if address and executor != "ray":
+        raise ValueError(f"address {address!r} is for --executor ray; drop it or add "
+                         "--executor ray")
+    if executor == "ray":
+        return RayExecutor(workers, address)
+    return InlineExecutor() if workers == 1 else ProcessExecutor(workers)
