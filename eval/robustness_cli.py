@@ -24,6 +24,7 @@ nothing run); 130 interrupted (what finished is kept; rerun to go on).
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 from collections.abc import Sequence
@@ -111,6 +112,9 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
             from eval.cli import _model_overrides  # exits 2 itself on a bad --model
 
             overrides = _model_overrides(args.model, args.controller or [])
+            # absolute: Ray workers need not start in this directory
+            overrides = {c: {k: os.path.abspath(v) if k == "model_path" else v
+                             for k, v in o.items()} for c, o in overrides.items()}
         spec = _spec(args, overrides)
         if args.max_cases is not None and args.max_cases < 1:
             raise ValueError(f"--max-cases {args.max_cases}: must be >= 1")
