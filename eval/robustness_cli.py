@@ -121,6 +121,11 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
         if args.workers is not None and args.workers < 1:
             raise ValueError(f"--workers {args.workers}: must be >= 1 (default: all cores)")
         executor = make_executor(args.executor, args.workers, args.address)
+        try:
+            os.makedirs(args.out, exist_ok=True)
+        except OSError as err:
+            raise ValueError(f"cannot write to --out {args.out!r}: "
+                             f"{err.strerror or err}") from None
     except ValueError as err:
         return fail(err)
 

@@ -29,8 +29,11 @@ from eval.suite import _one_line
 __all__ = ["report_markdown", "summary_table", "sweep_table", "write_outputs"]
 
 
-def _fmt(v: float, digits: int = 3) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+def _fmt(v: float) -> str:
+    """mm: three decimals, or three significant digits below 0.1 (0.00328)."""
+    if v is None or not math.isfinite(v):
+        return "-"
+    return f"{v:.3f}" if abs(v) >= 0.0995 else f"{v:.3g}"
 
 
 def _spread(r: Mapping[str, Any], m: str) -> str:
