@@ -337,3 +337,11 @@ def test_resuming_after_the_code_changed_warns(inline_result, tmp_path) -> None:
     result = rb.run_study(_small(), tmp_path, workers=1, on_warning=warned.append)
     assert result.complete and len(warned) == 1
     assert "code changed since the study" in warned[0] and rb.code_fingerprint() in warned[0]
+
+
+def test_an_unwritable_out_folder_exits_2(tmp_path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    argv = ["--controller", "pid", "--robustness", "2", "--out", str(blocker / "study")]
+    assert rc.run(_parser().parse_args(argv)) == 2
+    assert "cannot write to --out" in capsys.readouterr().err
