@@ -7,10 +7,15 @@
     pam-eval --controller pid --experiments step poly7
     pam-eval --list                                   # controllers and experiments
     pam-eval --controller sac --model runs/sac0       # model_path=... for the factory
+    pam-eval --controller pismc smc pid --robustness 200 --out study/   # Monte Carlo
+    pam-eval --controller pismc --sweep payload_kg=0.45:3.0:12 --out sweep/
+    pam-eval ... --workers 2 | --executor ray [--address ...]
 
 Prints the comparison with Table 4 (and the step response) on stdout, the wall time and
 the real-time factor; a progress bar and one-line warnings go to stderr. ``--out DIR``
-writes ``results.csv``, ``report.md`` and PNG figures.
+writes ``results.csv``, ``report.md`` and PNG figures. ``--robustness`` and ``--sweep``
+run a robustness study instead (:mod:`eval.robustness`, flags in
+:mod:`eval.robustness_cli`).
 
 Exit status: 0 all runs succeeded; 1 some runs failed (reported, the rest written);
 2 bad arguments (one line on stderr, nothing run); 130 interrupted (partial results
@@ -85,6 +90,9 @@ def _parser() -> _Parser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: only on a terminal)")
     p.add_argument("--list", action="store_true", help="list controllers and experiments")
+    from eval.robustness_cli import add_arguments
+
+    add_arguments(p)
     return p
 
 
@@ -187,6 +195,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.list:
         _print_list()
         return 0
+    from eval import robustness_cli
+
+    if robustness_cli.is_study(args):
+        return robustness_cli.run(args, argv)
     checked = _validate(args)
 
     from tqdm.auto import tqdm
