@@ -1,0 +1,229 @@
+"""Hyperparameter files in rl-zoo3's format: read, check, and turn into SB3 arguments.
+
+One YAML file per algorithm (``baselines/hyperparams/{ppo,sac,td3}.yml``) with the env
+id as top key, exactly as rl-zoo3 reads them, so the same file trains with
+``python -m rl_zoo3.train --algo sac --env PAM-Track-v0 --gym-packages pam_gym
+--conf-file baselines/hyperparams/sac.yml``. The keys rl-zoo3 handles itself are taken
+out here the same way:
+
+==================  ===================================================================
+key                 meaning
+==================  ===================================================================
+``n_timesteps``     default training budget (``pam-train --timesteps`` overrides it)
+``n_envs``          number of training envs (a ``DummyVecEnv`` of scalar envs)
+``env_kwargs``      keyword arguments of ``gym.make("PAM-Track-v0", ...)``
+``normalize``       ``true``, ``false``, or a string/dict of ``VecNormalize`` kwargs
+                    (``"{'norm_obs': True, 'norm_reward': False}"``)
+``policy_kwargs``   a Python expression (``"dict(net_arch=[64, 64])"``; ``nn`` is
+                    ``torch.nn``)
+``noise_type``      ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy), with
+``noise_std``       its standard deviation
+``lin_<x>``         a learning rate or clip range decaying linearly from x to 0
+==================  ===================================================================
+
+Everything else goes to the SB3 algorithm's constructor unchanged.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "ALGOS",
+    "ENV_ID",
+    "HYPERPARAMS_DIR",
+    "ConfigError",
+    "TrainConfig",
+    "default_config_path",
+    "load_config",
+    "parse_config",
+]
+
+ENV_ID = "PAM-Track-v0"
+ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+
+#: Keys that are not constructor arguments of the SB3 algorithm (handled here).
+_ZOO_KEYS = {"n_timesteps", "n_envs", "env_kwargs", "normalize", "noise_type", "noise_std",
+             "policy", "policy_kwargs"}
+#: rl-zoo3 keys this trainer does not implement.
+_UNSUPPORTED = {"env_wrapper", "vec_env_wrapper", "frame_stack", "callback",
+                "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs"}
+_SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
+
+
+class ConfigError(ValueError):
+    """A hyperparameter file that cannot be used (the message says what and where)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The hyperparameters of one algorithm, split the way rl-zoo3 splits them.
+
+    :param algo: ``ppo``, ``sac`` or ``td3``.
+    :param path: the YAML file it came from.
+    :param raw: the file's section for the env, unchanged (for the model card).
+    :param n_timesteps: default training budget, env steps.
+    :param n_envs: number of training envs.
+    :param env_kwargs: ``gym.make`` keyword arguments.
+    :param normalize: ``VecNormalize`` kwargs, or None for no normalisation.
+    :param policy: SB3 policy name.
+    :param policy_kwargs: evaluated ``policy_kwargs``.
+    :param algo_kwargs: the remaining constructor arguments (schedules still as given).
+    :param noise: ``(noise_type, noise_std)`` or None.
+    """
+
+    algo: str
+    path: str
+    raw: dict[str, Any]
+    n_timesteps: int
+    n_envs: int
+    env_kwargs: dict[str, Any]
+    normalize: dict[str, Any] | None
+    policy: str
+    policy_kwargs: dict[str, Any]
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    noise: tuple[str, float] | None = None
+
+    @property
+    def policy_hz(self) -> float:
+        """The agent's control rate, Hz (``env_kwargs["control_hz"]``, default 1000)."""
+        return float(self.env_kwargs.get("control_hz", 1000.0))
+
+
+def default_config_path(algo: str) -> Path:
+    """``baselines/hyperparams/<algo>.yml``."""
+    return HYPERPARAMS_DIR / f"{algo}.yml"
+
+
+def load_config(algo: str, path: str | Path | None = None) -> TrainConfig:
+    """Read the ``PAM-Track-v0`` section of an rl-zoo3 YAML file.
+
+    :param algo: ``ppo``, ``sac`` or ``td3``.
+    :param path: the YAML file (default :func:`default_config_path`).
+    :raises ConfigError: missing file, missing env key, or a bad value.
+    """
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+    path = Path(path) if path is not None else default_config_path(algo)
+    if not path.is_file():
+        raise ConfigError(f"hyperparameter file {str(path)!r} does not exist")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(err).split())})") from None
+    if not isinstance(doc, dict) or ENV_ID not in doc or not isinstance(doc[ENV_ID], dict):
+        raise ConfigError(f"{path}: needs a top-level key {ENV_ID!r} holding the "
+                          "hyperparameters (rl-zoo3 format)")
+    return parse_config(algo, doc[ENV_ID], str(path))
+
+
+def _eval_expr(text: str, where: str) -> Any:
+    import torch.nn as nn  # rl-zoo3 evaluates these strings with ``nn`` in scope
+
+    try:
+        return eval(text, {"nn": nn, "dict": dict, "list": list})  # noqa: S307 (zoo format)
+    except Exception as err:  # noqa: BLE001 - any error is a bad config
+        raise ConfigError(f"{where}: cannot evaluate {text!r}: {err}") from None
+
+
+def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> TrainConfig:
+    """Split one env section into a :class:`TrainConfig` (see the module table).
+
+    :raises ConfigError: an unsupported key or a bad value.
+    """
+    hp = copy.deepcopy(section)
+    bad = sorted(set(hp) & _UNSUPPORTED)
+    if bad:
+        raise ConfigError(f"{path}: key(s) {', '.join(bad)} are rl-zoo3 features pam-train "
+                          "does not implement; remove them")
+    try:
+        n_timesteps = int(float(hp.get("n_timesteps", 0)))
+        n_envs = int(hp.get("n_envs", 1))
+    except (TypeError, ValueError):
+        raise ConfigError(f"{path}: n_timesteps and n_envs must be numbers") from None
+    if n_timesteps < 1 or n_envs < 1:
+        raise ConfigError(f"{path}: n_timesteps = {n_timesteps} and n_envs = {n_envs} "
+                          "must be >= 1")
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    if env_kwargs.get("reference", "random") != "random":
+        raise ConfigError(f"{path}: env_kwargs.reference = {env_kwargs['reference']!r}; "
+                          "agents train on the 'random' reference family only (the five "
+                          "paper experiments are for evaluation)")
+    env_kwargs["reference"] = "random"
+    norm = hp.get("normalize", False)
+    if isinstance(norm, str):
+        norm = _eval_expr(norm, f"{path}: normalize")
+    if norm is True:
+        normalize: dict[str, Any] | None = {}
+    elif norm is False or norm is None:
+        normalize = None
+    elif isinstance(norm, dict):
+        normalize = dict(norm)
+    else:
+        raise ConfigError(f"{path}: normalize = {norm!r} must be true, false or a dict")
+    if normalize is not None and "gamma" in hp:
+        normalize["gamma"] = hp["gamma"]  # as rl-zoo3 does
+    policy_kwargs = hp.get("policy_kwargs") or {}
+    if isinstance(policy_kwargs, str):
+        policy_kwargs = _eval_expr(policy_kwargs, f"{path}: policy_kwargs")
+    if not isinstance(policy_kwargs, dict):
+        raise ConfigError(f"{path}: policy_kwargs must evaluate to a dict")
+    noise = None
+    if hp.get("noise_type") is not None:
+        kind = str(hp["noise_type"]).strip()
+        if kind not in ("normal", "ornstein-uhlenbeck"):
+            raise ConfigError(f"{path}: noise_type {kind!r} must be 'normal' or "
+                              "'ornstein-uhlenbeck'")
+        noise = (kind, float(hp.get("noise_std", 0.1)))
+    algo_kwargs = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
+    if "train_freq" in algo_kwargs and isinstance(algo_kwargs["train_freq"], list):
+        algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
+    for key in _SCHEDULED:
+        value = algo_kwargs.get(key)
+        if isinstance(value, str):
+            kind, _, x = value.partition("_")
+            try:
+                x0 = float(x)
+            except ValueError:
+                x0 = None
+            if kind != "lin" or x0 is None:
+                raise ConfigError(f"{path}: {key} = {value!r}; use a number or 'lin_<x>'")
+    return TrainConfig(algo=algo, path=path, raw=section, n_timesteps=n_timesteps,
+                       n_envs=n_envs, env_kwargs=env_kwargs, normalize=normalize,
+                       policy=str(hp.get("policy", "MlpPolicy")), policy_kwargs=policy_kwargs,
+                       algo_kwargs=algo_kwargs, noise=noise)
+
+
+def linear_schedule(x0: float):  # noqa: ANN201 - SB3 takes any callable
+    """``lin_<x0>``: progress_remaining (1 -> 0) times x0."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * x0
+
+    return schedule
+
+
+def algo_arguments(cfg: TrainConfig, n_actions: int = 1) -> dict[str, Any]:
+    """The SB3 constructor keyword arguments (schedules and action noise built)."""
+    kwargs = dict(cfg.algo_kwargs)
+    for key in _SCHEDULED:
+        if isinstance(kwargs.get(key), str):
+            kwargs[key] = linear_schedule(float(kwargs[key].partition("_")[2]))
+    if cfg.noise is not None:
+        from stable_baselines3.common.noise import (
+            NormalActionNoise,
+            OrnsteinUhlenbeckActionNoise,
+        )
+
+        kind, std = cfg.noise
+        cls = NormalActionNoise if kind == "normal" else OrnsteinUhlenbeckActionNoise
+        kwargs["action_noise"] = cls(mean=np.zeros(n_actions), sigma=std * np.ones(n_actions))
+    kwargs["policy_kwargs"] = dict(cfg.policy_kwargs)
+    return kwargs

@@ -1,0 +1,295 @@
+"""A trained SB3 policy as a controller: ``controllers.make("sac")`` and friends.
+
+The agents act at ``policy_hz`` (100 Hz for the shipped ones, see
+``baselines/hyperparams``), but the evaluation harness runs every controller at the
+rig's 1 kHz. :class:`PolicyController` therefore DECIMATES: with
+``N = round(1 / (policy_hz * dt_s))`` it asks the policy for a new action on calls
+0, N, 2N, ... and holds it in between (zero-order hold, as the env holds an action
+over its control period), and it rebuilds exactly the observation a ``policy_hz`` env
+would have produced at that instant (:mod:`pam_gym.observation`):
+
+==============  =========================================================================
+field           at decision j (call k = j N)
+==============  =========================================================================
+x_meas, p_meas  the current (1 kHz) observation's values: the same sensor reading
+x_ref .. j_ref  the current observation's: the reference at the same time t_k
+error_meas      the current observation's (x_meas - x_ref)
+v_meas          (x_meas(t_k) - x_meas(t_{k-N})) / (N dt_s), divided by 0.1 m/s; 0 at j = 0
+u_prev          the policy's own previous action (0 at j = 0)
+==============  =========================================================================
+
+so the policy sees its training distribution. At ideal fidelity the rebuilt observations
+equal those of a ``policy_hz`` env to float32 precision (``tests/test_baselines.py``).
+The controller reads nothing but the observation passed to :meth:`act`.
+
+A model is found from ``model_path``: a run directory of ``pam-train`` (its
+``model.zip``), a shipped folder ``baselines/policies/<algo>/`` (the default), or one
+``.zip`` file (a checkpoint, ``best_model.zip``); the observation statistics
+(``vecnormalize.pkl`` and the checkpoint/best variants) and the agent's rate
+(``model_card.json``, else ``config.yml``) are looked up beside it and in its parent.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+import re
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines import POLICIES_DIR
+from baselines.config import ALGOS
+
+__all__ = [
+    "PolicyController",
+    "PolicyFiles",
+    "find_policy_files",
+    "make_policy",
+    "make_ppo",
+    "make_sac",
+    "make_td3",
+]
+
+_OBS_SIZE = 9
+_X_SCALE = 0.04  # m, observation scale of x_meas (pam_gym.observation)
+_V_SCALE = 0.1  # m/s, observation scale of v_meas
+_V_BOUND = 100.0  # bound of the scaled v_meas
+_X_MEAS, _V_MEAS, _U_PREV = 0, 7, 8
+
+
+class PolicyFiles:
+    """Where a model's pieces are.
+
+    :param model: the SB3 zip. :param vecnormalize: its observation statistics or None.
+    :param algo: ``ppo``, ``sac`` or ``td3`` (from the model card) or None if unknown.
+    :param policy_hz: the agent's control rate, Hz. :param card: the model card or {}.
+    """
+
+    def __init__(self, model: Path, vecnormalize: Path | None, algo: str | None,
+                 policy_hz: float, card: dict[str, Any]) -> None:
+        self.model = model
+        self.vecnormalize = vecnormalize
+        self.algo = algo
+        self.policy_hz = policy_hz
+        self.card = card
+
+    def __repr__(self) -> str:
+        return (f"PolicyFiles(model={str(self.model)!r}, vecnormalize="
+                f"{str(self.vecnormalize) if self.vecnormalize else None!r}, "
+                f"algo={self.algo!r}, policy_hz={self.policy_hz})")
+
+
+def _stats_for(zip_path: Path) -> Path:
+    """The VecNormalize file that belongs to a model zip (pam-train's naming)."""
+    name = zip_path.name
+    m = re.fullmatch(r"(.*)_(\d+)_steps\.zip", name)
+    if m:  # SB3 CheckpointCallback: model_1000_steps.zip -> model_vecnormalize_1000_steps.pkl
+        return zip_path.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
+    if name == "best_model.zip":
+        return zip_path.with_name("best_vecnormalize.pkl")
+    return zip_path.with_name("vecnormalize.pkl")
+
+
+def find_policy_files(model_path: str | Path) -> PolicyFiles:
+    """Locate model, statistics, algorithm and rate (see the module docs).
+
+    :raises FileNotFoundError: no model there (the message says what to pass).
+    :raises ValueError: the agent's rate cannot be found or is not positive.
+    """
+    path = Path(model_path).expanduser()
+    if path.is_dir():
+        zip_path = path / "model.zip"
+        if not zip_path.is_file():
+            ckpts = sorted((path / "checkpoints").glob("*.zip"))
+            hint = (f"; an unfinished run has checkpoints, e.g. {ckpts[-1]}" if ckpts
+                    else "; pass a pam-train run directory or a model .zip")
+            raise FileNotFoundError(f"no model.zip in {str(path)!r}{hint}")
+    elif path.is_file() and path.suffix == ".zip":
+        zip_path = path
+    elif path.with_suffix(".zip").is_file():
+        zip_path = path.with_suffix(".zip")
+    else:
+        raise FileNotFoundError(f"model_path {str(path)!r} is neither a pam-train run "
+                                "directory nor a model .zip file")
+    card: dict[str, Any] = {}
+    hz: float | None = None
+    for folder in (zip_path.parent, zip_path.parent.parent):
+        if (folder / "model_card.json").is_file():
+            card = json.loads((folder / "model_card.json").read_text())
+            hz = card.get("policy_hz")
+            break
+        if (folder / "config.yml").is_file():
+            import yaml
+
+            doc = yaml.safe_load((folder / "config.yml").read_text()) or {}
+            env_kwargs = (doc.get("PAM-Track-v0") or {}).get("env_kwargs") or {}
+            hz = env_kwargs.get("control_hz", 1000.0)
+            break
+    if hz is None:
+        raise ValueError(f"cannot tell at which rate {str(zip_path)!r} was trained: no "
+                         "model_card.json or config.yml beside it or in its parent; pass "
+                         "policy_hz=...")
+    stats = _stats_for(zip_path)
+    algo = str(card.get("algorithm", "")).lower() or None
+    return PolicyFiles(zip_path, stats if stats.is_file() else None, algo, float(hz), card)
+
+
+class PolicyController:
+    """A trained SB3 policy following :class:`controllers.base.Controller`.
+
+    :param algo: ``ppo``, ``sac`` or ``td3``.
+    :param model_path: a run directory, a shipped folder or a model ``.zip`` (default:
+        the shipped ``baselines/policies/<algo>/``).
+    :param policy_hz: the agent's rate, Hz (default: from its model card).
+    :param deterministic: use the policy's mean action (default True).
+    :raises FileNotFoundError, ValueError: no model there, or a model of another
+        algorithm.
+    """
+
+    def __init__(self, algo: str, model_path: str | Path | None = None, *,
+                 policy_hz: float | None = None, deterministic: bool = True) -> None:
+        if algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+        self.name = algo
+        self.algo = algo
+        self.files = find_policy_files(POLICIES_DIR / algo if model_path is None
+                                       else model_path)
+        if self.files.algo is not None and self.files.algo != algo:
+            raise ValueError(f"{str(self.files.model)!r} holds a {self.files.algo.upper()} "
+                             f"model, not {algo.upper()}; use controllers.make("
+                             f"{self.files.algo!r}, model_path=...)")
+        self.policy_hz = float(policy_hz if policy_hz is not None else self.files.policy_hz)
+        if not math.isfinite(self.policy_hz) or self.policy_hz <= 0.0:
+            raise ValueError(f"policy_hz = {self.policy_hz!r} must be a positive rate, Hz")
+        self.deterministic = bool(deterministic)
+        self.model = _load_model(algo, self.files.model)
+        self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize)
+        self.dt_s: float | None = None
+        self.decimation = 1
+        self.u_max_v = 2.5
+        #: the last observation given to the policy (before normalisation), float32 (9,)
+        self.policy_obs = np.zeros(_OBS_SIZE, np.float32)
+        self.decisions = 0
+        self._k = 0
+        self._x_last = 0.0
+        self._action = np.zeros(1, np.float32)
+
+    # --- the protocol -----------------------------------------------------------------
+    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
+              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
+        """Clear the state before an episode; see :class:`controllers.base.Controller`.
+
+        :raises ValueError: spaces of the wrong shape, or a loop period that is not an
+            integer fraction of the policy's period.
+        """
+        dt_s = float(dt_s)
+        if not math.isfinite(dt_s) or dt_s <= 0.0:
+            raise ValueError(f"{self.name}: dt_s = {dt_s!r} must be a positive period, s")
+        if not isinstance(observation_space, gym.spaces.Box) or observation_space.shape != (
+                _OBS_SIZE,):
+            raise ValueError(f"{self.name} needs the PAM-Track observation, a Box of shape "
+                             f"({_OBS_SIZE},), got {observation_space!r}")
+        if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (1,):
+            raise ValueError(f"{self.name} needs a Box action space of shape (1,), got "
+                             f"{action_space!r}")
+        ratio = 1.0 / (self.policy_hz * dt_s)
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > 1e-6 * n:
+            raise ValueError(
+                f"{self.name}: the policy acts at {self.policy_hz:g} Hz; the loop's "
+                f"{1.0 / dt_s:g} Hz must be an integer multiple of it (e.g. 1000 Hz)")
+        self.dt_s = dt_s
+        self.decimation = n
+        self.u_max_v = float(u_max_v)
+        self._low = float(action_space.low[0])
+        self._high = float(action_space.high[0])
+        self._k = 0
+        self.decisions = 0
+        self._x_last = 0.0
+        self._action = np.zeros(1, np.float32)
+        self.policy_obs = np.zeros(_OBS_SIZE, np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]."""
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape != (_OBS_SIZE,):
+            raise ValueError(f"{self.name}: one observation of shape ({_OBS_SIZE},) "
+                             f"expected, got {obs.shape}")
+        if self._k % self.decimation == 0:
+            x = float(obs[_X_MEAS]) * _X_SCALE
+            p_obs = obs.copy()
+            if self.decisions == 0:
+                v = 0.0
+            else:
+                v = (x - self._x_last) / (self.decimation * self.dt_s) / _V_SCALE
+            p_obs[_V_MEAS] = min(max(v, -_V_BOUND), _V_BOUND)
+            p_obs[_U_PREV] = self._action[0]
+            self._x_last = x
+            self.policy_obs = p_obs
+            self._action = self._policy_action(p_obs)
+            self.decisions += 1
+        self._k += 1
+        return self._action.copy()
+
+    # --- internals --------------------------------------------------------------------
+    def _policy_action(self, p_obs: np.ndarray) -> np.ndarray:
+        o = p_obs
+        if self.obs_rms is not None:
+            o = np.clip((p_obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self._eps),
+                        -self._clip_obs, self._clip_obs).astype(np.float32)
+        a, _ = self.model.predict(o, deterministic=self.deterministic)
+        a = float(np.asarray(a).reshape(-1)[0])
+        if not math.isfinite(a):
+            raise FloatingPointError(f"{self.name} computed a non-finite action from {p_obs}")
+        return np.array([min(max(a, self._low), self._high)], np.float32)
+
+    def __repr__(self) -> str:
+        return (f"PolicyController(algo={self.algo!r}, model={str(self.files.model)!r}, "
+                f"policy_hz={self.policy_hz:g})")
+
+
+def _load_model(algo: str, path: Path) -> Any:
+    from stable_baselines3 import PPO, SAC, TD3
+
+    cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
+    try:
+        return cls.load(path, device="cpu")
+    except (KeyError, ValueError, TypeError) as err:
+        raise ValueError(f"cannot load {str(path)!r} as a {algo.upper()} model: {err}") from err
+
+
+def _load_stats(path: Path | None) -> tuple[Any, float, float]:
+    """(obs_rms or None, clip_obs, epsilon) from a pickled ``VecNormalize``."""
+    if path is None:
+        return None, math.inf, 0.0
+    with path.open("rb") as f:
+        vn = pickle.load(f)  # noqa: S301 - our own training output
+    if not getattr(vn, "norm_obs", False):
+        return None, math.inf, 0.0
+    return vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
+
+
+def make_policy(algo: str, model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:
+    """A :class:`PolicyController` for ``algo`` (the shipped model unless ``model_path``)."""
+    return PolicyController(algo, model_path, **kwargs)
+
+
+def make_ppo(model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:
+    """The shipped PPO agent, or the one at ``model_path`` (``controllers.make("ppo")``)."""
+    return PolicyController("ppo", model_path, **kwargs)
+
+
+def make_sac(model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:
+    """The shipped SAC agent, or the one at ``model_path`` (``controllers.make("sac")``)."""
+    return PolicyController("sac", model_path, **kwargs)
+
+
+def make_td3(model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:
+    """The shipped TD3 agent, or the one at ``model_path`` (``controllers.make("td3")``)."""
+    return PolicyController("td3", model_path, **kwargs)

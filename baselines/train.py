@@ -1,0 +1,423 @@
+"""``pam-train``: train a PPO, SAC or TD3 agent on ``PAM-Track-v0`` (random references).
+
+::
+
+    pam-train --algo sac --timesteps 200000 --seed 0 --out runs/sac0
+    pam-train --algo ppo --out runs/ppo0 --tensorboard --eval-freq 50000
+    pam-train --algo td3 --config my_td3.yml --out runs/td3x --force
+
+The hyperparameters come from ``baselines/hyperparams/<algo>.yml`` (rl-zoo3 format,
+:mod:`baselines.config`) or ``--config``. The agent trains on the ``random`` reference
+family only, never on the five evaluation experiments; every ``--eval-freq`` steps it is
+scored deterministically on a fixed set of HELD-OUT random references (env seeds
+10000, 10001, ..., disjoint from the training envs' seeds ``seed .. seed + n_envs - 1``).
+
+Written to ``--out``:
+
+======================  ==============================================================
+file                    content
+======================  ==============================================================
+``model.zip``           the final model (SB3 ``save``)
+``vecnormalize.pkl``    its observation statistics, if the config normalises
+``best_model.zip``      the model with the best held-out return (and
+                        ``best_vecnormalize.pkl``)
+``model_card.json``     algorithm, hyperparameters, seeds, command, wall time, scores
+``evaluations.csv``     held-out evaluation: timesteps, wall_s, mean_return,
+                        mean_abs_error_mm, max_error_mm
+``progress.csv``        SB3's training log (``log.txt`` the same as text)
+``checkpoints/``        ``model_<n>_steps.zip`` every ``--checkpoint-freq`` steps
+``tensorboard/``        with ``--tensorboard``
+======================  ==============================================================
+
+Exit status: 0 done; 2 bad arguments (one line on stderr, nothing run); 130 interrupted
+(Ctrl-C): the current model is saved as a checkpoint and its path printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import platform
+import shlex
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from baselines.config import ALGOS, ENV_ID, ConfigError, TrainConfig, algo_arguments, load_config
+
+__all__ = ["HELD_OUT_SEED", "RunResult", "held_out_scores", "main", "train"]
+
+PROG = "pam-train"
+#: First env seed of the held-out evaluation references (training seeds stay below it).
+HELD_OUT_SEED = 10_000
+MODEL_CARD = "model_card.json"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _int(minimum: int):  # noqa: ANN202
+    def parse(text: str) -> int:
+        try:
+            value = int(float(text)) if "e" in text.lower() else int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _parser() -> _Parser:
+    p = _Parser(prog=PROG, description="Train an SB3 agent on PAM-Track-v0 (random "
+                "references, lab fidelity) and save it with its model card.")
+    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
+    p.add_argument("--timesteps", type=_int(1), default=None, metavar="N",
+                   help="env steps to train (default: n_timesteps of the config)")
+    p.add_argument("--seed", type=_int(0), default=0, metavar="S",
+                   help="seeds torch, numpy, the algorithm and the training envs (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    p.add_argument("--config", metavar="YAML",
+                   help="hyperparameter file in rl-zoo3 format (default "
+                   "baselines/hyperparams/<algo>.yml)")
+    p.add_argument("--eval-freq", type=_int(0), default=20_000, metavar="N",
+                   help="held-out evaluation every N env steps (0: off; default 20000)")
+    p.add_argument("--eval-episodes", type=_int(1), default=5, metavar="K",
+                   help="number of held-out random references (default 5)")
+    p.add_argument("--checkpoint-freq", type=_int(1), default=50_000, metavar="N",
+                   help="checkpoint every N env steps (default 50000)")
+    p.add_argument("--tensorboard", action="store_true", help="also log to DIR/tensorboard")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+# --- environments ---------------------------------------------------------------------
+def make_train_env(cfg: TrainConfig, seed: int):  # noqa: ANN201 - a VecEnv
+    """``n_envs`` scalar ``PAM-Track-v0`` in a ``DummyVecEnv`` (seeds seed..seed+n-1),
+    wrapped in ``VecNormalize`` if the config says so."""
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import pam_gym  # noqa: F401 - registers the env
+
+    def factory(**kwargs: Any) -> gym.Env:
+        return gym.make(ENV_ID, disable_env_checker=True, **kwargs)
+
+    venv = make_vec_env(factory, n_envs=cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
+    if cfg.normalize is not None:
+        venv = VecNormalize(venv, **cfg.normalize)
+    return venv
+
+
+def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
+                    normalizer: Any = None) -> dict[str, float]:
+    """Deterministic episodes on the held-out random references (seeds 10000, ...).
+
+    :param model: an SB3 model. :param env_kwargs: the training env's kwargs.
+    :param n_episodes: number of references. :param normalizer: a ``VecNormalize`` whose
+        observation statistics the model expects, or None.
+    :return: ``mean_return``, ``mean_abs_error_mm`` (over all steps) and
+        ``max_error_mm`` (worst |x - x_D| after the first second of each episode).
+    """
+    import gymnasium as gym
+
+    import pam_gym  # noqa: F401
+
+    env = gym.make(ENV_ID, disable_env_checker=True, **env_kwargs)
+    returns, abs_err, max_err = [], [], []
+    try:
+        for i in range(n_episodes):
+            obs, _ = env.reset(seed=HELD_OUT_SEED + i)
+            total, errs, ts = 0.0, [], []
+            while True:
+                o = normalizer.normalize_obs(obs) if normalizer is not None else obs
+                action, _ = model.predict(o, deterministic=True)
+                obs, r, term, trunc, info = env.step(action)
+                total += r
+                errs.append(abs(info["x"] - info["x_ref"]))
+                ts.append(info["t"])
+                if term or trunc:
+                    break
+            e = np.asarray(errs) * 1e3
+            returns.append(total)
+            abs_err.append(float(e.mean()))
+            late = e[np.asarray(ts) >= 1.0]
+            max_err.append(float(late.max()) if late.size else float(e.max()))
+    finally:
+        env.close()
+    return {"mean_return": float(np.mean(returns)),
+            "mean_abs_error_mm": float(np.mean(abs_err)),
+            "max_error_mm": float(np.mean(max_err))}
+
+
+# --- callbacks ------------------------------------------------------------------------
+_EVAL_COLUMNS = ("timesteps", "wall_s", "mean_return", "mean_abs_error_mm", "max_error_mm")
+
+
+def _append_eval(path: Path, timesteps: int, wall_s: float, s: dict[str, float]) -> None:
+    """One row of ``evaluations.csv`` (the header is written if the file is new)."""
+    new = not path.is_file()
+    with path.open("a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(_EVAL_COLUMNS)
+        w.writerow([int(timesteps), f"{wall_s:.1f}", f"{s['mean_return']:.4f}",
+                    f"{s['mean_abs_error_mm']:.5f}", f"{s['max_error_mm']:.5f}"])
+
+
+def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
+               checkpoint_freq: int, total: int, progress: bool, t0: float) -> list[Any]:
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    class HeldOutEval(BaseCallback):
+        """Held-out evaluation every ``eval_freq`` env steps -> evaluations.csv, best model."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_at = eval_freq
+            self.best = -math.inf
+            self.best_at = 0
+            self.last: dict[str, float] = {}
+            self.path = out / "evaluations.csv"
+
+        def evaluate(self) -> None:
+            norm = self.model.get_vec_normalize_env()
+            s = held_out_scores(self.model, cfg.env_kwargs, eval_episodes, norm)
+            self.last = s
+            _append_eval(self.path, self.num_timesteps, time.perf_counter() - t0, s)
+            for k, v in s.items():
+                self.logger.record(f"eval/{k}", v)
+            if s["mean_return"] > self.best:
+                self.best = s["mean_return"]
+                self.best_at = self.num_timesteps
+                self.model.save(out / "best_model.zip")
+                if norm is not None:
+                    norm.save(str(out / "best_vecnormalize.pkl"))
+
+        def _on_step(self) -> bool:
+            if eval_freq > 0 and self.num_timesteps >= self.next_at:
+                self.next_at += eval_freq
+                self.evaluate()
+            return True
+
+    class Progress(BaseCallback):
+        """A tqdm bar over env steps, showing the latest held-out figures."""
+
+        def __init__(self, held_out: HeldOutEval) -> None:
+            super().__init__()
+            self.held_out = held_out
+            self.bar = None
+            self.shown = 0
+
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, unit="step", desc=f"{cfg.algo} {out.name}",
+                            dynamic_ncols=True, file=sys.stderr)
+
+        def _on_step(self) -> bool:
+            n = min(self.num_timesteps, total)  # the last rollout may overrun the budget
+            if n - self.shown >= 500 or (n >= total > self.shown):
+                self.bar.update(n - self.shown)
+                self.shown = n
+                if self.held_out.last:
+                    self.bar.set_postfix(
+                        ret=f"{self.held_out.last['mean_return']:.0f}",
+                        err_mm=f"{self.held_out.last['mean_abs_error_mm']:.3f}", refresh=False)
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.update(min(self.num_timesteps, total) - self.shown)
+                self.bar.close()
+
+    held = HeldOutEval()
+    cbs: list[Any] = [
+        CheckpointCallback(save_freq=max(checkpoint_freq // cfg.n_envs, 1),
+                           save_path=str(out / "checkpoints"), name_prefix="model",
+                           save_vecnormalize=cfg.normalize is not None),
+        held,
+    ]
+    if progress:
+        cbs.append(Progress(held))
+    return cbs
+
+
+# --- training -------------------------------------------------------------------------
+class RunResult(dict):
+    """The model card of a finished run (a dict, as written to ``model_card.json``);
+    ``model`` holds the trained SB3 model."""
+
+    model: Any = None
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "gymnasium": gymnasium.__version__,
+            "numpy": np.__version__}
+
+
+def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int = 0,
+          config: str | Path | None = None, eval_freq: int = 20_000, eval_episodes: int = 5,
+          checkpoint_freq: int = 50_000, tensorboard: bool = False, progress: bool = False,
+          force: bool = False, command: str | None = None) -> RunResult:
+    """Train one agent into ``out`` (the code path of ``pam-train``; see the module docs).
+
+    :param algo: ``ppo``, ``sac`` or ``td3``. :param out: run directory.
+    :param timesteps: env steps (default: the config's ``n_timesteps``).
+    :param seed: seeds torch, numpy, the algorithm and the training envs.
+    :param config: hyperparameter YAML (default ``baselines/hyperparams/<algo>.yml``).
+    :param eval_freq: held-out evaluation every N env steps (0: only at the end).
+    :param eval_episodes: number of held-out references.
+    :param checkpoint_freq: checkpoint every N env steps.
+    :param tensorboard: also log to ``out/tensorboard``.
+    :param progress: show a tqdm bar. :param force: overwrite a non-empty ``out``.
+    :param command: the command line, for the model card.
+    :raises ConfigError: bad algorithm, config, budget, seed, or a non-empty ``out``.
+    :raises KeyboardInterrupt: after saving the current model as a checkpoint (the
+        exception's ``checkpoint`` attribute holds its path).
+    """
+    cfg = load_config(algo, config)
+    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
+    if total < 1:
+        raise ConfigError(f"timesteps = {total} must be >= 1")
+    if seed < 0 or seed + cfg.n_envs > HELD_OUT_SEED:
+        raise ConfigError(f"seed = {seed} must lie in [0, {HELD_OUT_SEED - cfg.n_envs}] so "
+                          f"the training envs' seeds stay below the held-out {HELD_OUT_SEED}")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise ConfigError(f"--out {str(out)!r} exists and is not empty; pass --force to "
+                              "overwrite it or choose another directory")
+        shutil.rmtree(out)
+    if tensorboard:
+        try:
+            import tensorboard as _tb  # noqa: F401
+        except ImportError:
+            raise ConfigError("--tensorboard needs the tensorboard package "
+                              "(pip install tensorboard)") from None
+    out.mkdir(parents=True, exist_ok=True)
+
+    import torch
+    from stable_baselines3 import PPO, SAC, TD3
+
+    torch.set_num_threads(1)
+    cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
+    env = make_train_env(cfg, seed)
+    kwargs = algo_arguments(cfg, int(np.prod(env.action_space.shape)))
+    model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, **kwargs)
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    fmts = [make_output_format(f, str(out)) for f in ("csv", "log")]
+    if tensorboard:
+        fmts.append(make_output_format("tensorboard", str(out / "tensorboard")))
+    model.set_logger(Logger(str(out), fmts))
+    (out / "config.yml").write_text(Path(cfg.path).read_text())
+    t0 = time.perf_counter()
+    cbs = _callbacks(out, cfg, eval_freq, eval_episodes, checkpoint_freq, total, progress, t0)
+    held = cbs[1]
+    card: dict[str, Any] = {
+        "algorithm": algo.upper(), "env_id": ENV_ID, "env_kwargs": cfg.env_kwargs,
+        "policy_hz": cfg.policy_hz, "hyperparameters": cfg.raw, "config_file": cfg.path,
+        "normalize": cfg.normalize, "timesteps": total, "seed": seed,
+        "training_env_seeds": list(range(seed, seed + cfg.n_envs)),
+        "held_out_env_seeds": list(range(HELD_OUT_SEED, HELD_OUT_SEED + eval_episodes)),
+        "command": command or f"{PROG} --algo {algo} --timesteps {total} --seed {seed} "
+                              f"--out {out}",
+        "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+                    "platform": platform.platform()},
+        "versions": _versions(),
+    }
+    try:
+        model.learn(total_timesteps=total, callback=cbs, progress_bar=False)
+    except KeyboardInterrupt as err:
+        ckpt = out / "checkpoints" / f"model_interrupted_{model.num_timesteps}_steps.zip"
+        ckpt.parent.mkdir(parents=True, exist_ok=True)
+        model.save(ckpt)
+        norm = model.get_vec_normalize_env()
+        if norm is not None:
+            norm.save(str(ckpt.with_name(f"model_vecnormalize_{model.num_timesteps}_steps.pkl")))
+        card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
+                    wall_clock_s=round(time.perf_counter() - t0, 1), checkpoint=str(ckpt))
+        (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+        err.checkpoint = str(ckpt)  # type: ignore[attr-defined]
+        raise
+    finally:
+        env.close()
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    norm = model.get_vec_normalize_env()
+    if norm is not None:
+        norm.save(str(out / "vecnormalize.pkl"))
+    final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm)
+    _append_eval(out / "evaluations.csv", model.num_timesteps, time.perf_counter() - t0, final)
+    if final["mean_return"] > held.best:  # the final model may be the best one
+        held.best = final["mean_return"]
+        held.best_at = int(model.num_timesteps)
+        model.save(out / "best_model.zip")
+        if norm is not None:
+            norm.save(str(out / "best_vecnormalize.pkl"))
+    card.update(status="done", timesteps_done=int(model.num_timesteps),
+                wall_clock_s=round(wall, 1), held_out_final=final,
+                held_out_best_return=held.best,
+                held_out_best_timesteps=held.best_at, pam_eval=None)
+    (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+    result = RunResult(card)
+    result.model = model
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``pam-train`` entry point; returns the exit status (see the module docs)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(argv)
+    if args.algo not in ALGOS:
+        print(f"{PROG}: error: unknown algorithm {args.algo!r}; choose one of "
+              f"{', '.join(ALGOS)}", file=sys.stderr)
+        return 2
+    try:
+        card = train(args.algo, args.out, timesteps=args.timesteps, seed=args.seed,
+                     config=args.config, eval_freq=args.eval_freq,
+                     eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
+                     tensorboard=args.tensorboard, progress=not args.no_progress,
+                     force=args.force, command=shlex.join([PROG, *argv]))
+    except ConfigError as err:
+        print(f"{PROG}: error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as err:
+        where = getattr(err, "checkpoint", None)
+        if where:
+            print(f"\n{PROG}: interrupted; the current model is saved as {where} (periodic "
+                  f"checkpoints beside it); score it with pam-eval --controller {args.algo} "
+                  f"--model {where}", file=sys.stderr)
+        else:
+            print(f"\n{PROG}: interrupted before training started", file=sys.stderr)
+        return 130
+    f = card["held_out_final"]
+    print(f"{PROG}: {card['algorithm']} done in {card['wall_clock_s']:.0f} s, "
+          f"{card['timesteps_done']} steps; held-out mean return {f['mean_return']:.1f}, "
+          f"mean |error| {f['mean_abs_error_mm']:.3f} mm; saved to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,236 @@
+"""RL baselines: pam-train's code path, saving and loading, the shipped agents as
+controllers, decimation from the harness's 1 kHz to the agents' 100 Hz, and the CLI."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+import controllers  # noqa: E402
+import pam_gym  # noqa: E402, F401
+from baselines import POLICIES_DIR  # noqa: E402
+from baselines.config import ALGOS, ConfigError, default_config_path, load_config  # noqa: E402
+from baselines.policy import PolicyController  # noqa: E402
+from baselines.train import main, train  # noqa: E402
+
+# Tiny budgets: each algorithm learns for a few hundred steps (seconds).
+_TINY = {
+    "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+    "sac": {"learning_starts": 100, "batch_size": 32, "train_freq": 8, "gradient_steps": 8},
+    "td3": {"learning_starts": 100, "batch_size": 32},
+}
+
+
+def _tiny_config(algo: str, folder: Path) -> Path:
+    doc = yaml.safe_load(default_config_path(algo).read_text())
+    doc["PAM-Track-v0"].update(_TINY[algo])
+    doc["PAM-Track-v0"]["env_kwargs"]["random_duration_s"] = 1.0  # 100-step episodes
+    path = folder / f"{algo}_tiny.yml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _ensure_registered(algo: str) -> None:
+    # The lead registers these in controllers/__init__.py; until then, do it here.
+    if algo not in controllers.available():
+        controllers.register_lazy(algo, f"baselines.policy:make_{algo}")
+
+
+@pytest.fixture(scope="module", params=ALGOS)
+def tiny_run(request, tmp_path_factory):
+    algo = request.param
+    folder = tmp_path_factory.mktemp(f"run_{algo}")
+    out = folder / "run"
+    result = train(algo, out, timesteps=300, seed=0, config=_tiny_config(algo, folder),
+                   eval_freq=200, eval_episodes=1, checkpoint_freq=200)
+    return algo, out, result
+
+
+# --- configs --------------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ALGOS)
+def test_hyperparameter_files_are_rl_zoo3_format_and_train_on_random_references(algo):
+    doc = yaml.safe_load(default_config_path(algo).read_text())
+    assert list(doc) == ["PAM-Track-v0"]
+    cfg = load_config(algo)
+    assert cfg.env_kwargs["reference"] == "random"
+    assert cfg.env_kwargs["fidelity"] == "lab"
+    assert cfg.policy_hz == 100.0
+    assert cfg.policy_kwargs["net_arch"] in ([64, 64], {"pi": [64, 64], "vf": [64, 64]})
+
+
+def test_a_config_naming_an_evaluation_experiment_is_refused(tmp_path):
+    doc = yaml.safe_load(default_config_path("sac").read_text())
+    doc["PAM-Track-v0"]["env_kwargs"]["reference"] = "sine_1hz"
+    path = tmp_path / "bad.yml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match="random"):
+        load_config("sac", path)
+
+
+# --- training ---------------------------------------------------------------------------
+def test_a_few_hundred_steps_of_training_write_model_card_logs_and_checkpoints(tiny_run):
+    algo, out, result = tiny_run
+    for name in ("model.zip", "best_model.zip", "model_card.json", "evaluations.csv",
+                 "progress.csv", "config.yml"):
+        assert (out / name).is_file(), name
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    card = json.loads((out / "model_card.json").read_text())
+    assert card["algorithm"] == algo.upper() and card["status"] == "done"
+    assert card["timesteps_done"] >= 300 and card["policy_hz"] == 100.0
+    assert min(card["held_out_env_seeds"]) >= 10_000 > max(card["training_env_seeds"])
+    assert math.isfinite(result["held_out_final"]["mean_return"])
+    assert (out / "vecnormalize.pkl").is_file() == (algo == "ppo")
+
+
+def test_save_load_round_trip_gives_identical_actions(tiny_run):
+    algo, out, result = tiny_run
+    ctrl = PolicyController(algo, out)
+    env = gym.make("PAM-Track-v0", control_hz=100.0)
+    norm = result.model.get_vec_normalize_env()
+    obs, _ = env.reset(seed=3)
+    ctrl.reset(dt_s=0.01, observation_space=env.observation_space,
+               action_space=env.action_space)
+    for _ in range(50):  # at the policy's own rate the controller passes obs through
+        a = ctrl.act(obs)
+        o = norm.normalize_obs(obs) if norm is not None else obs
+        expected, _ = result.model.predict(o, deterministic=True)
+        np.testing.assert_array_equal(a, np.asarray(expected, np.float32).reshape(1))
+        obs, *_ = env.step(a)
+
+
+# --- the policy as a controller -------------------------------------------------------------
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_policy_loads_by_name_and_scores_finite_figures(algo):
+    import eval as harness
+
+    _ensure_registered(algo)
+    ctrl = controllers.make(algo)
+    assert isinstance(ctrl, controllers.Controller)
+    assert ctrl.files.model == POLICIES_DIR / algo / "model.zip"
+    frame = harness.evaluate(controllers=[algo], experiments=["step"], seeds=1,
+                             progress=False)
+    row = frame.iloc[0]
+    assert row["status"] == "ok", row["error"]
+    assert math.isfinite(row["ss_error_mm"]) and math.isfinite(row["rmse_mm"])
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_models_are_small(algo):
+    assert (POLICIES_DIR / algo / "model.zip").stat().st_size < 400_000
+
+
+def test_policy_act_takes_the_observation_only():
+    params = list(inspect.signature(PolicyController.act).parameters)
+    assert params == ["self", "obs"]
+    # The same observations give the same actions, whatever env produced them.
+    a, b = PolicyController("sac"), PolicyController("sac")
+    env = gym.make("PAM-Track-v0", reference="poly7")
+    for c in (a, b):
+        c.reset(dt_s=1e-3, observation_space=env.observation_space,
+                action_space=env.action_space)
+    obs, _ = env.reset(seed=0)
+    for _ in range(200):
+        act_a = a.act(obs)
+        np.testing.assert_array_equal(act_a, b.act(obs.copy()))
+        obs, *_ = env.step(act_a)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_decimation_rebuilds_the_100hz_observation_at_ideal_fidelity(algo):
+    """A 1 kHz loop through the controller == the policy on a 100 Hz env."""
+    ctrl = PolicyController(algo)
+    fast = gym.make("PAM-Track-v0", reference="sine_1hz", fidelity="ideal", control_hz=1000.0)
+    slow = gym.make("PAM-Track-v0", reference="sine_1hz", fidelity="ideal", control_hz=100.0)
+    o_fast, _ = fast.reset(seed=0)
+    o_slow, _ = slow.reset(seed=0)
+    ctrl.reset(dt_s=1e-3, observation_space=fast.observation_space,
+               action_space=fast.action_space)
+    assert ctrl.decimation == 10
+    for _ in range(150):  # 1.5 s
+        a = ctrl.act(o_fast)
+        np.testing.assert_allclose(ctrl.policy_obs, o_slow, rtol=0, atol=1e-5)
+        held = a.copy()
+        for _ in range(9):
+            o_fast, *_ = fast.step(a)
+            a = ctrl.act(o_fast)
+            np.testing.assert_array_equal(a, held)  # the action is held for 10 ms
+        o_fast, *_ = fast.step(a)
+        o_slow, *_ = slow.step(held)
+
+
+def test_a_loop_rate_that_is_not_a_multiple_of_the_policy_rate_is_refused():
+    ctrl = PolicyController("td3")
+    env = gym.make("PAM-Track-v0")
+    with pytest.raises(ValueError, match="integer multiple"):
+        ctrl.reset(dt_s=1.0 / 150.0, observation_space=env.observation_space,
+                   action_space=env.action_space)
+
+
+def test_a_model_of_another_algorithm_is_refused():
+    with pytest.raises(ValueError, match="PPO model"):
+        PolicyController("sac", POLICIES_DIR / "ppo")
+
+
+# --- the CLI --------------------------------------------------------------------------------
+@pytest.mark.parametrize("args", [
+    ["--algo", "dqn"],
+    ["--algo", "sac", "--timesteps", "0"],
+    ["--algo", "sac", "--timesteps", "-5"],
+    ["--algo", "sac", "--timesteps", "ten"],
+    ["--algo", "sac", "--seed", "-1"],
+])
+def test_cli_bad_arguments_exit_2_with_one_line(args, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        code = main([*args, "--out", str(tmp_path / "o")])
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("pam-train: error:")
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
+    (tmp_path / "keep.txt").write_text("x")
+    proc = subprocess.run([sys.executable, "-m", "baselines.train", "--algo", "ppo",
+                           "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "--force" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (tmp_path / "keep.txt").is_file()
+
+
+def test_an_interrupted_run_saves_a_checkpoint_and_says_where(tmp_path, monkeypatch, capsys):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    import baselines.train as bt
+
+    class Interrupt(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= 150:
+                raise KeyboardInterrupt
+            return True
+
+    real = bt._callbacks
+    monkeypatch.setattr(bt, "_callbacks", lambda *a, **k: [*real(*a, **k), Interrupt()])
+    code = main(["--algo", "td3", "--timesteps", "1000", "--out", str(tmp_path / "r"),
+                 "--config", str(_tiny_config("td3", tmp_path)), "--no-progress"])
+    assert code == 130
+    err = capsys.readouterr().err
+    ckpts = list((tmp_path / "r" / "checkpoints").glob("model_interrupted_*_steps.zip"))
+    assert len(ckpts) == 1 and str(ckpts[0]) in err
+    card = json.loads((tmp_path / "r" / "model_card.json").read_text())
+    assert card["status"] == "interrupted"
+    # ... and the checkpoint loads as a controller
+    assert PolicyController("td3", ckpts[0]).policy_hz == 100.0
