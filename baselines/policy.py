@@ -42,7 +42,7 @@ import gymnasium as gym
 import numpy as np
 
 from baselines import POLICIES_DIR
-from baselines.config import ALGOS
+from baselines.config import ALGOS, parse_config
 
 __all__ = [
     "PolicyController",
@@ -94,8 +94,10 @@ def _stats_for(zip_path: Path) -> Path:
     return zip_path.with_name("vecnormalize.pkl")
 
 
-def find_policy_files(model_path: str | Path) -> PolicyFiles:
+def find_policy_files(model_path: str | Path, policy_hz: float | None = None) -> PolicyFiles:
     """Locate model, statistics, algorithm and rate (see the module docs).
+
+    :param policy_hz: the rate to assume if neither a model card nor a config says it.
 
     :raises FileNotFoundError: no model there (the message says what to pass).
     :raises ValueError: the agent's rate cannot be found or is not positive.
@@ -117,23 +119,31 @@ def find_policy_files(model_path: str | Path) -> PolicyFiles:
                                 "directory nor a model .zip file")
     card: dict[str, Any] = {}
     hz: float | None = None
+    normalize: dict[str, Any] | None = None
     for folder in (zip_path.parent, zip_path.parent.parent):
         if (folder / "model_card.json").is_file():
             card = json.loads((folder / "model_card.json").read_text())
             hz = card.get("policy_hz")
+            normalize = card.get("normalize")
             break
-        if (folder / "config.yml").is_file():
+        if (folder / "config.yml").is_file():  # a run still training: its config
             import yaml
 
             doc = yaml.safe_load((folder / "config.yml").read_text()) or {}
-            env_kwargs = (doc.get("PAM-Track-v0") or {}).get("env_kwargs") or {}
-            hz = env_kwargs.get("control_hz", 1000.0)
+            cfg = parse_config("ppo", doc.get("PAM-Track-v0") or {}, str(folder / "config.yml"))
+            hz, normalize = cfg.policy_hz, cfg.normalize
             break
+    hz = hz if hz is not None else policy_hz
     if hz is None:
         raise ValueError(f"cannot tell at which rate {str(zip_path)!r} was trained: no "
                          "model_card.json or config.yml beside it or in its parent; pass "
                          "policy_hz=...")
     stats = _stats_for(zip_path)
+    if normalize is not None and normalize.get("norm_obs", True) and not stats.is_file():
+        raise FileNotFoundError(
+            f"{str(zip_path)!r} was trained on normalised observations but its statistics "
+            f"{str(stats)!r} are missing; copy them beside the model (a package install "
+            "must include *.pkl)")
     algo = str(card.get("algorithm", "")).lower() or None
     return PolicyFiles(zip_path, stats if stats.is_file() else None, algo, float(hz), card)
 
@@ -157,7 +167,7 @@ class PolicyController:
         self.name = algo
         self.algo = algo
         self.files = find_policy_files(POLICIES_DIR / algo if model_path is None
-                                       else model_path)
+                                       else model_path, policy_hz)
         if self.files.algo is not None and self.files.algo != algo:
             raise ValueError(f"{str(self.files.model)!r} holds a {self.files.algo.upper()} "
                              f"model, not {algo.upper()}; use controllers.make("

@@ -177,6 +177,13 @@ def test_a_loop_rate_that_is_not_a_multiple_of_the_policy_rate_is_refused():
                    action_space=env.action_space)
 
 
+def test_a_normalised_model_without_its_statistics_is_refused(tmp_path):
+    for name in ("model.zip", "model_card.json"):
+        (tmp_path / name).write_bytes((POLICIES_DIR / "ppo" / name).read_bytes())
+    with pytest.raises(FileNotFoundError, match="vecnormalize.pkl"):
+        PolicyController("ppo", tmp_path)
+
+
 def test_a_model_of_another_algorithm_is_refused():
     with pytest.raises(ValueError, match="PPO model"):
         PolicyController("sac", POLICIES_DIR / "ppo")
