@@ -23,6 +23,7 @@ from eval.suite import METRIC_COLUMNS, SuiteResult, _one_line, summarize
 __all__ = [
     "comparison_table",
     "format_table",
+    "headline_table",
     "metrics_table",
     "report_markdown",
     "step_table",
@@ -113,6 +114,29 @@ def comparison_table(frame: pd.DataFrame, markdown: bool = False) -> str:
     return format_table(header, rows, markdown)
 
 
+def headline_table(frame: pd.DataFrame, markdown: bool = False) -> str:
+    """Table 4 transposed: one row per controller (the paper's first), one column per
+    Table 4 figure (mm, mean over seeds) plus the step's overshoot, for the experiments
+    that were run."""
+    idx = _index(summarize(frame))
+    pm = "±" if markdown else "+-"
+    columns = []  # (experiment, metric, header, paper figure)
+    for e in dict.fromkeys(frame["experiment"]):
+        paper = TABLE4.get(e)
+        if paper is not None and paper.max_error_mm is not None:
+            columns.append((e, "max_error_mm", f"{e} max", paper.max_error_mm))
+        if paper is not None and paper.ss_error_mm is not None:
+            columns.append((e, "ss_error_mm", f"{e} S.S.", paper.ss_error_mm))
+        if EXPERIMENTS[e].is_step:
+            columns.append((e, "overshoot_mm", f"{e} overshoot", PAPER_STEP["overshoot_mm"]))
+    header = ["controller"] + [c[2] for c in columns]
+    rows = [["paper (Table 4)"] + [_num(c[3], 2) for c in columns]]
+    for ctrl in dict.fromkeys(frame["controller"]):
+        rows.append([ctrl] + [_cell(idx.get((ctrl, e)), metric, pm)
+                              for e, metric, _, _ in columns])
+    return format_table(header, rows, markdown)
+
+
 def step_table(frame: pd.DataFrame, markdown: bool = False) -> str | None:
     """Overshoot and settling time of every controller on the step, beside the paper's
     (no overshoot, < 0.1 mm within 0.5 s); None if no step experiment was run."""
@@ -183,7 +207,10 @@ def report_markdown(result: SuiteResult, command: str | None = None,
              "## Comparison with the paper (Table 4)", "",
              "Mean over seeds (± sample standard deviation, ddof = 1, when seeds > 1); "
              "ratio = controller / paper. The paper's figures were measured on hardware.",
-             "", comparison_table(frame, markdown=True), ""]
+             "", comparison_table(frame, markdown=True), "",
+             "## Headline: one row per controller", "",
+             "The Table 4 figures in mm (mean over seeds ± sample standard deviation), and "
+             "the step's overshoot.", "", headline_table(frame, markdown=True), ""]
     st = step_table(frame, markdown=True)
     if st:
         parts += ["## Step response", "", "The paper: \"no overshoot yet the actuator "

@@ -194,3 +194,21 @@ def test_pismc_reproduces_table_4_within_25_percent_at_lab_fidelity() -> None:
            if not 0.75 * paper[k] <= measured[k] <= 1.25 * paper[k]}
     assert not off, f"outside +-25 % of Table 4 (measured, paper): {off}"
     assert set(f.index) == set(EXPERIMENTS)
+
+
+def test_headline_table_has_one_row_per_controller_beside_the_paper() -> None:
+    from eval.report import headline_table
+
+    frame = pd.DataFrame(
+        [
+            {"controller": c, "experiment": "step", "seed": 0, "status": "ok", "error": "",
+             "max_error_mm": math.nan, "ss_error_mm": ss, "rmse_mm": 1.0,
+             "overshoot_mm": ov, "settling_time_s": 0.3, "mean_abs_voltage_v": 0.1,
+             "valve_reversals_per_s": 1.0, "air_used_g": 0.1}
+            for c, ss, ov in (("a", 0.04, 0.9), ("b", 0.2, 0.0))
+        ]
+    )
+    lines = headline_table(frame, markdown=True).splitlines()
+    assert lines[0] == "| controller | step S.S. | step overshoot |"
+    assert lines[2] == "| paper (Table 4) | 0.05 | 0.00 |"
+    assert lines[3] == "| a | 0.040 | 0.900 |" and lines[4] == "| b | 0.200 | 0.000 |"
