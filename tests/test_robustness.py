@@ -270,11 +270,10 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def test_the_flags_fit_pam_evals_parser() -> None:
+def test_pam_eval_parses_the_study_flags() -> None:
     from eval.cli import _parser as pam_eval_parser
 
-    p = pam_eval_parser()
-    rc.add_arguments(p)  # no clash with pam-eval's own flags
+    p = pam_eval_parser()  # pam-eval's parser carries rc.add_arguments' flags
     args = p.parse_args(["-c", "pid", "--robustness", "3", "--workers", "2"])
     assert rc.is_study(args) and args.robustness == 3 and args.workers == 2
     assert not rc.is_study(p.parse_args(["-c", "pid"]))
@@ -345,3 +344,12 @@ def test_an_unwritable_out_folder_exits_2(tmp_path, capsys) -> None:
     argv = ["--controller", "pid", "--robustness", "2", "--out", str(blocker / "study")]
     assert rc.run(_parser().parse_args(argv)) == 2
     assert "cannot write to --out" in capsys.readouterr().err
+
+
+def test_pam_eval_main_runs_a_study_and_writes_its_summary(tmp_path) -> None:
+    from eval.cli import main
+
+    argv = ["--controller", "pid", "--robustness", "1", "--experiments", "step",
+            "--fidelity", "ideal", "--workers", "1", "--out", str(tmp_path), "--no-plots"]
+    assert main(argv) == 0
+    assert (tmp_path / "summary.csv").exists() and (tmp_path / "cases.csv").exists()
