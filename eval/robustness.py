@@ -98,6 +98,7 @@ import numpy as np
 import pandas as pd
 
 from eval.experiments import get_experiment
+from eval.runner import EpisodeTerminatedError
 from eval.suite import METRIC_COLUMNS, _one_line, score, validate
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig, resolve_fidelity
@@ -289,8 +290,7 @@ def _episode(case: Case):
 def _classify(err: Exception) -> str:
     if isinstance(err, SimulationError):
         return "diverged"
-    # eval.runner.run_loop's plain RuntimeError for an env-terminated episode
-    if type(err) is RuntimeError and "terminated the episode" in str(err):
+    if isinstance(err, EpisodeTerminatedError):
         return "terminated"
     return "error"
 

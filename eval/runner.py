@@ -27,12 +27,18 @@ from pam_gym.observation import OBS_FIELDS
 from pam_gym.params import PAMParams
 from pam_gym.references import make_reference
 
-__all__ = ["ENV_ID", "Trace", "make_env", "run_episode"]
+__all__ = ["ENV_ID", "EpisodeTerminatedError", "Trace", "make_env", "run_episode"]
 
 ENV_ID = "PAM-Track-v0"
 
 _X_MEAS_INDEX = next(i for i, f in enumerate(OBS_FIELDS) if f[0] == "x_meas")
 _X_MEAS_SCALE = OBS_FIELDS[_X_MEAS_INDEX][1]
+
+
+
+
+class EpisodeTerminatedError(RuntimeError):
+    """The env terminated the episode early: the plant left its physical range."""
 
 
 # --- one episode ----------------------------------------------------------------------
@@ -158,8 +164,9 @@ def run_episode(
     :param controller_overrides: keyword overrides for ``controllers.make``
     :param env: an env from :func:`make_env` for this experiment to reuse (not closed);
         by default one is built and closed
-    :raises Exception: whatever the controller or the env raises, and RuntimeError if
-        the env terminates the episode early (the plant left its physical range)
+    :raises Exception: whatever the controller or the env raises, and
+        :class:`EpisodeTerminatedError` if the env terminates the episode early (the plant
+        left its physical range)
     """
     exp = get_experiment(experiment)
     own_env = env is None
@@ -181,7 +188,8 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
     :param env: a ``PAM-Track-v0`` env built for the experiment's reference
     :param ctrl: a controller following :class:`controllers.base.Controller`
     :param label: the controller's label in the trace
-    :raises RuntimeError: the env terminated early or ran past the reference's length
+    :raises EpisodeTerminatedError: the env terminated early.
+    :raises RuntimeError: the env ran past the reference's length
     """
     exp = get_experiment(experiment)
     base = env.unwrapped
@@ -212,7 +220,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
             break
         obs, _, terminated, truncated, info = step(act(obs))
         if terminated:
-            raise RuntimeError(
+            raise EpisodeTerminatedError(
                 f"the env terminated the episode at t = {info['t']:.3f} s "
                 "(the plant left its physical range)"
             )

@@ -18,6 +18,7 @@ from eval import executors
 from eval import robustness as rb
 from eval import robustness_cli as rc
 from eval.robustness_report import write_outputs
+from eval.runner import EpisodeTerminatedError
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.params import preset
@@ -198,8 +199,8 @@ def test_a_plant_driven_out_of_its_range_is_terminated(test_controllers) -> None
 
 def test_failures_are_classified() -> None:
     assert rb._classify(SimulationError("non-finite")) == "diverged"
-    assert rb._classify(RuntimeError("the env terminated the episode at t = 1 s")) \
-        == "terminated"
+    assert rb._classify(EpisodeTerminatedError("left the range at t = 1 s")) == "terminated"
+    assert rb._classify(RuntimeError("the env terminated the episode at t = 1 s")) == "error"
     assert rb._classify(ValueError("bad gain")) == "error"
 
 
