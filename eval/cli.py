@@ -29,7 +29,7 @@ import os
 import shlex
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -43,24 +43,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _int_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``, else a one-line error."""
 
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+    return parse
 
 
 def _parser() -> _Parser:
@@ -72,9 +67,9 @@ def _parser() -> _Parser:
                    help="controller name(s), see --list")
     p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
                    help="experiment id(s) (default: all five)")
-    p.add_argument("--seeds", type=_positive_int, default=1, metavar="N",
+    p.add_argument("--seeds", type=_int_at_least(1), default=1, metavar="N",
                    help="number of seeds per run (default 1); mean +- sample std")
-    p.add_argument("--seed-start", type=_nonnegative_int, default=0, metavar="S",
+    p.add_argument("--seed-start", type=_int_at_least(0), default=0, metavar="S",
                    help="first seed (default 0)")
     p.add_argument("--fidelity", choices=("lab", "ideal"), default="lab",
                    help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
