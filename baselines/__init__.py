@@ -1,13 +1,13 @@
 """RL baselines for PAM-Track-v0: PPO, SAC and TD3 agents trained with stable-baselines3.
 
-- :mod:`baselines.train`: the ``pam-train`` CLI (hyperparameters in rl-zoo3 format,
-  :mod:`baselines.config`, files in ``baselines/hyperparams/``);
-- :mod:`baselines.policy`: a trained policy as a controller (``controllers.make("sac")``
+- :mod:`pam_gym.baselines.train`: the ``pam-train`` CLI (hyperparameters in rl-zoo3 format,
+  :mod:`pam_gym.baselines.config`, files in ``baselines/hyperparams/``);
+- :mod:`pam_gym.baselines.policy`: a trained policy as a controller (``controllers.make("sac")``
   loads the shipped one from ``baselines/policies/sac/``; ``model_path=`` loads yours);
-- :mod:`baselines.curves`: the learning-curve plot from the runs' ``evaluations.csv``.
+- :mod:`pam_gym.baselines.curves`: the learning-curve plot from the runs' ``evaluations.csv``.
 
-Importing this package does not import torch; :mod:`baselines.policy` and
-:mod:`baselines.train` do when used.
+Importing this package does not import torch; :mod:`pam_gym.baselines.policy` and
+:mod:`pam_gym.baselines.train` do when used.
 """
 
 from pathlib import Path

@@ -2,8 +2,8 @@
 
 ::
 
-    python -m baselines.curves                      # the shipped agents' curves
-    python -m baselines.curves runs/ppo0 runs/sac0 --out runs/curves.png
+    python -m pam_gym.baselines.curves                      # the shipped agents' curves
+    python -m pam_gym.baselines.curves runs/ppo0 runs/sac0 --out runs/curves.png
 
 Each run (or shipped folder) holds ``evaluations.csv`` written by ``pam-train``: every
 ``--eval-freq`` steps the deterministic policy's mean return and mean |x - x_D| on the
@@ -19,8 +19,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from baselines import POLICIES_DIR
-from baselines.config import ALGOS
+from pam_gym.baselines import POLICIES_DIR
+from pam_gym.baselines.config import ALGOS
 
 __all__ = ["main", "plot_curves"]
 
@@ -86,8 +86,8 @@ def plot_curves(folders: Sequence[str | Path], out: str | Path = DEFAULT_OUT) ->
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m baselines.curves [RUN ...] [--out PNG]``."""
-    p = argparse.ArgumentParser(prog="python -m baselines.curves")
+    """``python -m pam_gym.baselines.curves [RUN ...] [--out PNG]``."""
+    p = argparse.ArgumentParser(prog="python -m pam_gym.baselines.curves")
     p.add_argument("runs", nargs="*", help="run folders (default: the shipped agents)")
     p.add_argument("--out", default=str(DEFAULT_OUT))
     args = p.parse_args(argv)

@@ -40,9 +40,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
-from baselines import POLICIES_DIR
-from baselines.config import ALGOS, parse_config
+from pam_gym.baselines import POLICIES_DIR
+from pam_gym.baselines.config import ALGOS, parse_config
 
 __all__ = [
     "PolicyController",
@@ -149,7 +148,7 @@ def find_policy_files(model_path: str | Path, policy_hz: float | None = None) ->
 
 
 class PolicyController:
-    """A trained SB3 policy following :class:`controllers.base.Controller`.
+    """A trained SB3 policy following :class:`pam_gym.controllers.base.Controller`.
 
     :param algo: ``ppo``, ``sac`` or ``td3``.
     :param model_path: a run directory, a shipped folder or a model ``.zip`` (default:
@@ -191,7 +190,7 @@ class PolicyController:
     # --- the protocol -----------------------------------------------------------------
     def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
               action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
-        """Clear the state before an episode; see :class:`controllers.base.Controller`.
+        """Clear the state before an episode; see :class:`pam_gym.controllers.base.Controller`.
 
         :raises ValueError: spaces of the wrong shape, or a loop period that is not an
             integer fraction of the policy's period.

@@ -2,13 +2,13 @@
 
 ::
 
-    python -m baselines.ship copy runs/sac0 --which best      # -> baselines/policies/sac/
+    python -m pam_gym.baselines.ship copy runs/sac0 --which best      # -> baselines/policies/sac/
     pam-eval --controller ppo sac td3 --out results/rl          # the harness, 1 kHz
-    python -m baselines.ship fill results/rl/results.csv        # figures -> model cards
+    python -m pam_gym.baselines.ship fill results/rl/results.csv        # figures -> model cards
 
 ``copy`` takes the run's ``best_model.zip`` (the best held-out return, selected on
 random references only) or its final ``model.zip``, the matching ``vecnormalize.pkl``,
-``evaluations.csv`` (for :mod:`baselines.curves`) and the model card, to which it adds
+``evaluations.csv`` (for :mod:`pam_gym.baselines.curves`) and the model card, to which it adds
 ``shipped_model`` and the file sizes. ``fill`` copies the rows of a pam-eval
 ``results.csv`` (lab fidelity, seed 0) into each shipped card's ``pam_eval``.
 """
@@ -23,8 +23,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from baselines import POLICIES_DIR
-from baselines.config import ALGOS
+from pam_gym.baselines import POLICIES_DIR
+from pam_gym.baselines.config import ALGOS
 
 __all__ = ["copy_run", "fill_scores", "main"]
 
@@ -66,7 +66,7 @@ def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DI
                                  ("mean_return", "mean_abs_error_mm", "max_error_mm")}
     else:
         card["shipped_model_timesteps"] = int(card["timesteps_done"])
-    from baselines.config import default_config_path
+    from pam_gym.baselines.config import default_config_path
 
     if Path(card.get("config_file", "")) == default_config_path(algo):
         card["config_file"] = f"baselines/hyperparams/{algo}.yml"
@@ -115,8 +115,8 @@ def fill_scores(results_csv: str | Path, dest_root: Path = POLICIES_DIR,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m baselines.ship copy RUN [--which best|final]`` or ``fill RESULTS``."""
-    p = argparse.ArgumentParser(prog="python -m baselines.ship")
+    """``python -m pam_gym.baselines.ship copy RUN [--which best|final]`` or ``fill RESULTS``."""
+    p = argparse.ArgumentParser(prog="python -m pam_gym.baselines.ship")
     sub = p.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("copy")
     c.add_argument("run")

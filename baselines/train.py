@@ -7,7 +7,7 @@
     pam-train --algo td3 --config my_td3.yml --out runs/td3x --force
 
 The hyperparameters come from ``baselines/hyperparams/<algo>.yml`` (rl-zoo3 format,
-:mod:`baselines.config`) or ``--config``. The agent trains on the ``random`` reference
+:mod:`pam_gym.baselines.config`) or ``--config``. The agent trains on the ``random`` reference
 family only, never on the five evaluation experiments; every ``--eval-freq`` steps it is
 scored deterministically on a fixed set of HELD-OUT random references (env seeds
 10000, 10001, ..., disjoint from the training envs' seeds ``seed .. seed + n_envs - 1``).
@@ -50,8 +50,14 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-
-from baselines.config import ALGOS, ENV_ID, ConfigError, TrainConfig, algo_arguments, load_config
+from pam_gym.baselines.config import (
+    ALGOS,
+    ENV_ID,
+    ConfigError,
+    TrainConfig,
+    algo_arguments,
+    load_config,
+)
 
 __all__ = ["HELD_OUT_SEED", "RunResult", "held_out_scores", "main", "train"]
 

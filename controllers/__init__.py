@@ -4,7 +4,7 @@
 names; ``@controllers.register(name)`` and ``controllers.register_lazy(name,
 "module:attr")`` add more, and so does an entry point in the group
 ``pam_gym.controllers``. Every controller acts on the observation only
-(:mod:`pam_gym.observation`) and follows :class:`controllers.base.Controller`.
+(:mod:`pam_gym.observation`) and follows :class:`pam_gym.controllers.base.Controller`.
 
 =========================  ==========================================================
 name                       controller
@@ -13,14 +13,14 @@ name                       controller
 ``pismc_unsquared``        the same with lambda instead of lambda^2 (ablation)
 ``smc``                    traditional integral SMC with model-based equivalent control
 ``pid``                    PID with derivative filter, anti-windup, velocity feedforward
-``ppo``, ``sac``, ``td3``  the RL baselines (:mod:`baselines.policy`), imported lazily
+``ppo``, ``sac``, ``td3``  the RL baselines (:mod:`pam_gym.baselines.policy`), imported lazily
 =========================  ==========================================================
 """
 
-from controllers.base import BaseController, Controller
-from controllers.pid import PID
-from controllers.pismc import PISMC
-from controllers.registry import (
+from pam_gym.controllers.base import BaseController, Controller
+from pam_gym.controllers.pid import PID
+from pam_gym.controllers.pismc import PISMC
+from pam_gym.controllers.registry import (
     ENTRY_POINT_GROUP,
     available,
     make,
@@ -28,7 +28,7 @@ from controllers.registry import (
     register_lazy,
     unregister,
 )
-from controllers.smc import SMC
+from pam_gym.controllers.smc import SMC
 
 __all__ = [
     "BaseController",
@@ -57,4 +57,4 @@ register("smc")(SMC)
 register("pid")(PID)
 # The RL baselines: imported (with torch) only when made.
 for _algo in ("ppo", "sac", "td3"):
-    register_lazy(_algo, f"baselines.policy:make_{_algo}")
+    register_lazy(_algo, f"pam_gym.baselines.policy:make_{_algo}")

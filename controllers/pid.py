@@ -9,7 +9,7 @@
 Units: e in m, u in V; ``kp`` V/m, ``ki`` V/(m s), ``kd`` V/(m/s), ``kv`` V/(m/s).
 The derivative acts on the measured velocity (backward difference of the measured
 position through a first-order low-pass at ``derivative_cutoff_hz``, Tustin,
-:class:`controllers.filters.LowPass`) against the reference's analytic velocity, so a
+:class:`pam_gym.controllers.filters.LowPass`) against the reference's analytic velocity, so a
 step in the reference kicks only the proportional term. ``kv`` is the velocity
 feedforward: the plant is close to an integrator from the valve to the position (the
 chamber pressure integrates the flow, and the position follows the pressure
@@ -37,8 +37,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controllers.base import BaseController, gain
-from controllers.filters import BackwardDifference, Integrator, LowPass
+from pam_gym.controllers.base import BaseController, gain
+from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
+
 from pam_gym.observation import Measurement
 
 __all__ = ["PID", "PIDGains"]

@@ -1,7 +1,7 @@
 """The paper's PI sliding-mode controller, eqs 17-25 as restored in MODEL.md section 4.
 
 Error ``e = x_f - x_D`` with ``x_f`` the measured position through a first-order
-low-pass (:class:`controllers.filters.LowPass`, Tustin, 100 Hz). ``de`` and ``dde`` are
+low-pass (:class:`pam_gym.controllers.filters.LowPass`, Tustin, 100 Hz). ``de`` and ``dde`` are
 backward differences of ``x_f`` (once, twice) minus the reference's analytic velocity
 and acceleration; ``ie`` is the backward-rectangle integral of ``e``. With
 ``l2 = lambda^2`` (the paper squares its tuning number: "10 Hz" -> 100 1/s):
@@ -55,8 +55,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controllers.base import BaseController, gain
-from controllers.filters import BackwardDifference, Integrator, LowPass
+from pam_gym.controllers.base import BaseController, gain
+from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
+
 from pam_gym.observation import Measurement
 
 __all__ = ["PISMC", "PISMCGains", "sat"]

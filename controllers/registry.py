@@ -3,7 +3,7 @@
 Three ways in:
 
 - ``@register("name")`` on a class or factory (any callable taking keyword overrides and
-  returning a :class:`controllers.base.Controller`);
+  returning a :class:`pam_gym.controllers.base.Controller`);
 - ``register_lazy("name", "module:attr")``: imported only when first made, so that e.g.
   the RL baselines can be listed without importing torch at ``import controllers``;
 - third-party packages: an entry point in the group ``pam_gym.controllers``
@@ -84,7 +84,7 @@ def register_lazy(name: str, spec: str, *, override: bool = False) -> None:
     if not isinstance(spec, str) or not _SPEC_RE.match(spec):
         raise ValueError(
             f"lazy controller spec {spec!r} must read 'package.module:attr', "
-            "e.g. 'baselines.policy:make_sac'"
+            "e.g. 'pam_gym.baselines.policy:make_sac'"
         )
     _add(name, spec, override)
 
@@ -143,7 +143,7 @@ def make(name: str, **overrides: Any) -> Any:
     """Build the controller registered as ``name``, with gain overrides.
 
     ``controllers.make("pismc", kp=1.0)``. The result satisfies
-    :class:`controllers.base.Controller`; call its ``reset`` before the episode.
+    :class:`pam_gym.controllers.base.Controller`; call its ``reset`` before the episode.
 
     :raises ValueError: an unknown name (the message lists the valid names) or bad
         overrides (the message lists the valid gains).

@@ -72,7 +72,7 @@ Tuning (not on the five evaluation experiments): scratch runs on the lab-fidelit
 reconstructed plant over the training family ``pam_gym.references.random_reference``
 seeds 100-115 (6 s each), score ``J = mean over smooth references of max|e| (mm) + mean
 over step references of RMS e (mm) + mean |u_k - u_{k-1}| (V)``, errors for t >= 0.5 s
-(the same score as :mod:`controllers.pid`). Grids: lambda in {10 .. 200} 1/s, K in
+(the same score as :mod:`pam_gym.controllers.pid`). Grids: lambda in {10 .. 200} 1/s, K in
 {0, 50, 200, 500} m/s^3, phi in {0.05, 0.2, 1} m/s^2 and the observer's pressure
 process noise in {2, 5, 20} Pa; then a robustness check with the plant (not the
 nominal model) changed: M x2, Cf -15 %, k +15 %, Ps -10 % (mean error score over ten of
@@ -95,9 +95,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from pam_gym.controllers.base import BaseController, gain
+from pam_gym.controllers.filters import Integrator
 
-from controllers.base import BaseController, gain
-from controllers.filters import Integrator
 from pam_gym._index import KAV, MU, PATM, PS, C, R, T
 from pam_gym._index import K as K_SPRING
 from pam_gym._index import M as MASS

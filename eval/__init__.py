@@ -2,24 +2,24 @@
 
 ::
 
-    import eval
+    from pam_gym import eval
     frame = eval.evaluate(["pismc", "pid"], experiments=["step"], seeds=3)
     trace = eval.run_episode("pismc", "sine_1hz", seed=0)   # arrays for plots
 
-- :mod:`eval.experiments`: the experiments and their scoring windows (MODEL.md 5)
-- :mod:`eval.paper`: the paper's Table 4 and the literature figures, as data
-- :mod:`eval.metrics`: the metrics, pure functions on arrays
-- :mod:`eval.runner`: the loop (``run_episode`` -> ``Trace``)
-- :mod:`eval.suite`: every controller x experiment x seed (``run_suite``, ``evaluate``)
+- :mod:`pam_gym.eval.experiments`: the experiments and their scoring windows (MODEL.md 5)
+- :mod:`pam_gym.eval.paper`: the paper's Table 4 and the literature figures, as data
+- :mod:`pam_gym.eval.metrics`: the metrics, pure functions on arrays
+- :mod:`pam_gym.eval.runner`: the loop (``run_episode`` -> ``Trace``)
+- :mod:`pam_gym.eval.suite`: every controller x experiment x seed (``run_suite``, ``evaluate``)
   and the scoring (``score``, ``summarize``)
-- :mod:`eval.plots`: Figures 3-8; :mod:`eval.report`: tables, report.md, results.csv
-- :mod:`eval.cli`: the ``pam-eval`` command
+- :mod:`pam_gym.eval.plots`: Figures 3-8; :mod:`pam_gym.eval.report`: tables, report.md, results.csv
+- :mod:`pam_gym.eval.cli`: the ``pam-eval`` command
 """
 
-from eval.experiments import EXPERIMENT_IDS, EXPERIMENTS, Experiment, get_experiment
-from eval.paper import LITERATURE, TABLE4
-from eval.runner import Trace, make_env, run_episode
-from eval.suite import (
+from pam_gym.eval.experiments import EXPERIMENT_IDS, EXPERIMENTS, Experiment, get_experiment
+from pam_gym.eval.paper import LITERATURE, TABLE4
+from pam_gym.eval.runner import Trace, make_env, run_episode
+from pam_gym.eval.suite import (
     COLUMNS,
     METRIC_COLUMNS,
     SuiteResult,

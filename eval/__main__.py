@@ -1,5 +1,5 @@
-"""``python -m eval``: the ``pam-eval`` command line (:mod:`eval.cli`)."""
+"""``python -m pam_gym.eval``: the ``pam-eval`` command line (:mod:`pam_gym.eval.cli`)."""
 
-from eval.cli import main
+from pam_gym.eval.cli import main
 
 raise SystemExit(main())

@@ -14,8 +14,8 @@
 Prints the comparison with Table 4 (and the step response) on stdout, the wall time and
 the real-time factor; a progress bar and one-line warnings go to stderr. ``--out DIR``
 writes ``results.csv``, ``report.md`` and PNG figures. ``--robustness`` and ``--sweep``
-run a robustness study instead (:mod:`eval.robustness`, flags in
-:mod:`eval.robustness_cli`).
+run a robustness study instead (:mod:`pam_gym.eval.robustness`, flags in
+:mod:`pam_gym.eval.robustness_cli`).
 
 Exit status: 0 all runs succeeded; 1 some runs failed (reported, the rest written);
 2 bad arguments (one line on stderr, nothing run); 130 interrupted (partial results
@@ -85,7 +85,7 @@ def _parser() -> _Parser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: only on a terminal)")
     p.add_argument("--list", action="store_true", help="list controllers and experiments")
-    from eval.robustness_cli import add_arguments
+    from pam_gym.eval.robustness_cli import add_arguments
 
     add_arguments(p)
     return p
@@ -98,15 +98,15 @@ def _fail(message: str) -> NoReturn:
 
 def _available_controllers() -> list[str]:
     try:
-        import controllers
+        from pam_gym import controllers
     except Exception as err:  # noqa: BLE001
         _fail(f"cannot import the controllers package: {err}")
     return controllers.available()
 
 
 def _print_list() -> None:
-    from eval.experiments import EXPERIMENTS
-    from eval.paper import TABLE4
+    from pam_gym.eval.experiments import EXPERIMENTS
+    from pam_gym.eval.paper import TABLE4
 
     print("controllers:")
     for name in _available_controllers():
@@ -158,7 +158,8 @@ def _check_writable(out: str) -> Path:
 
 def _validate(args: argparse.Namespace) -> dict:
     """Every argument checked before anything runs (exit 2 on the first bad one)."""
-    from eval.experiments import EXPERIMENT_IDS
+    from pam_gym.eval.experiments import EXPERIMENT_IDS
+
     from pam_gym.params import resolve_params
 
     if not args.controller:
@@ -190,16 +191,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.list:
         _print_list()
         return 0
-    from eval import robustness_cli
+    from pam_gym.eval import robustness_cli
 
     if robustness_cli.is_study(args):
         return robustness_cli.run(args, argv)
     checked = _validate(args)
 
+    from pam_gym.eval.report import comparison_table, step_table, write_outputs
+    from pam_gym.eval.suite import run_suite
     from tqdm.auto import tqdm
-
-    from eval.report import comparison_table, step_table, write_outputs
-    from eval.suite import run_suite
 
     def warn(message: str) -> None:
         tqdm.write(f"{PROG}: warning: {message}", file=sys.stderr)

@@ -15,7 +15,7 @@ __all__ = ["LITERATURE", "PAPER_STEP", "TABLE4", "LiteratureFigure", "PaperFigur
 class PaperFigure:
     """One row of Table 4, measured on the paper's hardware.
 
-    :param experiment: experiment id (:mod:`eval.experiments`)
+    :param experiment: experiment id (:mod:`pam_gym.eval.experiments`)
     :param max_error_mm: maximum tracking error, mm; None where Table 4 prints "-"
     :param ss_error_mm: steady-state error, mm; None where Table 4 prints "-"
     """

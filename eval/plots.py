@@ -20,11 +20,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from pam_gym.eval.experiments import Experiment, get_experiment  # noqa: E402
+from pam_gym.eval.metrics import SETTLING_BAND_M, window_mask  # noqa: E402
+from pam_gym.eval.paper import TABLE4  # noqa: E402
+from pam_gym.eval.runner import Trace  # noqa: E402
 
-from eval.experiments import Experiment, get_experiment  # noqa: E402
-from eval.metrics import SETTLING_BAND_M, window_mask  # noqa: E402
-from eval.paper import TABLE4  # noqa: E402
-from eval.runner import Trace  # noqa: E402
 from pam_gym.references import make_reference  # noqa: E402
 
 __all__ = ["plot_experiment", "plot_phase_plane", "save_all"]
@@ -181,7 +181,8 @@ def save_all(traces: Mapping[tuple[str, str], Trace], out_dir: str | Path,
     """One PNG per experiment (``<id>.png``) and the step's phase plane
     (``step_phase_plane.png``); returns the paths written.
 
-    :param traces: ``(controller, experiment) -> Trace``, as :class:`~eval.suite.SuiteResult`
+    :param traces: ``(controller, experiment) -> Trace``, as
+        :class:`~pam_gym.eval.suite.SuiteResult`
     :param out_dir: an existing folder
     """
     out = Path(out_dir)

@@ -15,10 +15,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pandas as pd
-
-from eval.experiments import EXPERIMENTS
-from eval.paper import LITERATURE, PAPER_STEP, TABLE4
-from eval.suite import METRIC_COLUMNS, SuiteResult, _one_line, summarize
+from pam_gym.eval.experiments import EXPERIMENTS
+from pam_gym.eval.paper import LITERATURE, PAPER_STEP, TABLE4
+from pam_gym.eval.suite import METRIC_COLUMNS, SuiteResult, _one_line, summarize
 
 __all__ = [
     "comparison_table",
@@ -270,7 +269,7 @@ def write_outputs(result: SuiteResult, out_dir: str | Path, plots: bool = True,
     written = [csv]
     images: list[Path] = []
     if plots and result.traces:
-        from eval.plots import save_all
+        from pam_gym.eval.plots import save_all
 
         s = result.settings
         seeds = s.get("seeds") or [0]

@@ -1,7 +1,7 @@
 """Robustness: how each controller holds up when the muscle is not the one it was tuned for.
 
 Two studies, both made of independent *cases* (one controller on one experiment on one
-plant, :func:`run_case`), run by any executor of :mod:`eval.executors`:
+plant, :func:`run_case`), run by any executor of :mod:`pam_gym.eval.executors`:
 
 - **Monte Carlo** (:func:`monte_carlo`): ``n`` plants drawn from :data:`STUDY_RANDOMIZATION`
   (a :class:`pam_gym.randomization.DomainRandomization`: the sampling exists once). The
@@ -96,10 +96,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from pam_gym.eval.experiments import get_experiment
+from pam_gym.eval.runner import EpisodeTerminatedError
+from pam_gym.eval.suite import METRIC_COLUMNS, _one_line, score, validate
 
-from eval.experiments import get_experiment
-from eval.runner import EpisodeTerminatedError
-from eval.suite import METRIC_COLUMNS, _one_line, score, validate
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams, resolve_params
@@ -280,7 +280,7 @@ class Case:
 
 
 def _episode(case: Case):
-    from eval.runner import run_episode
+    from pam_gym.eval.runner import run_episode
 
     return run_episode(case.controller, case.experiment, case.noise_seed,
                        fidelity=case.lab, params=case.params, control_hz=case.control_hz,
@@ -318,7 +318,7 @@ def run_case(case: Case) -> dict[str, Any]:
 
 
 def trace_case(case: Case):
-    """The :class:`eval.runner.Trace` of a case (for figures); raises as the run does."""
+    """The :class:`pam_gym.eval.runner.Trace` of a case (for figures); raises as the run does."""
     return _episode(case)
 
 
@@ -589,25 +589,29 @@ def sweep(
 
 
 # --- the folder: study.json + cases.jsonl ---------------------------------------------
-_CASE_CODE = ("eval/runner.py", "eval/suite.py", "eval/metrics.py", "eval/experiments.py",
-              "eval/robustness.py")
+_CASE_CODE = ("runner.py", "suite.py", "metrics.py", "experiments.py", "robustness.py")
 
 
 def code_fingerprint() -> str:
     """16 hex digits of the SHA-256 of the source that computes a case: the packages
-    ``pam_gym`` and ``controllers`` and the eval modules of a case (runner, suite,
-    metrics, experiments, robustness)."""
-    import controllers
+    ``pam_gym`` and ``pam_gym.controllers`` and the eval modules of a case (runner,
+    suite, metrics, experiments, robustness). Files are named by import path, so the
+    fingerprint is the same for an editable and a wheel install of the same source."""
     import pam_gym
+    from pam_gym import controllers
+    from pam_gym import eval as harness
 
-    root = Path(pam_gym.__file__).resolve().parent.parent
-    files = sorted(Path(pam_gym.__file__).resolve().parent.glob("*.py"))
-    files += sorted(Path(controllers.__file__).resolve().parent.glob("*.py"))
-    files += [root / f for f in _CASE_CODE]
+    def folder(module: Any) -> Path:
+        return Path(module.__file__).resolve().parent
+
+    named = [(f"pam_gym/{f.name}", f) for f in sorted(folder(pam_gym).glob("*.py"))]
+    named += [(f"pam_gym.controllers/{f.name}", f)
+              for f in sorted(folder(controllers).glob("*.py"))]
+    named += [(f"pam_gym.eval/{name}", folder(harness) / name) for name in _CASE_CODE]
     h = hashlib.sha256()
-    for f in files:
+    for name, f in named:
         if f.exists():
-            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+            h.update(name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -737,8 +741,8 @@ def run_study(
 
     :param spec: from :func:`monte_carlo` or :func:`sweep`
     :param out: the study's folder (created)
-    :param executor: ``"local"``, ``"ray"`` (:mod:`eval.executors`) or an open
-        :class:`eval.executors.Executor` (left open; ``workers`` and ``address`` unused)
+    :param executor: ``"local"``, ``"ray"`` (:mod:`pam_gym.eval.executors`) or an open
+        :class:`pam_gym.eval.executors.Executor` (left open; ``workers`` and ``address`` unused)
     :param workers: processes / Ray CPUs; None all cores; 1 with ``local``: this process
     :param address: a Ray cluster's address
     :param max_cases: compute at most this many missing cases, then stop (a budget)
@@ -748,9 +752,8 @@ def run_study(
         began); default ``warnings.warn``
     :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study
     """
+    from pam_gym.eval.executors import Executor, LostCase, make_executor
     from tqdm.auto import tqdm
-
-    from eval.executors import Executor, LostCase, make_executor
 
     if max_cases is not None:
         max_cases = _count(max_cases, "max_cases")

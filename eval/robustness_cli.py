@@ -38,7 +38,7 @@ PROG = "pam-eval"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the study flags (``--robustness``, ``--sweep``, ``--study-seed``, ``--workers``,
     ``--executor``, ``--address``, ``--max-cases``) to pam-eval's parser."""
-    from eval.robustness import PARAMETERS
+    from pam_gym.eval.robustness import PARAMETERS
 
     g = parser.add_argument_group(
         "robustness study", "Monte Carlo over perturbed plants, or a one-parameter sweep "
@@ -72,7 +72,7 @@ def _one_line(err: BaseException) -> str:
 
 
 def _spec(args: argparse.Namespace, overrides: dict[str, Any]) -> Any:
-    from eval import robustness as rb
+    from pam_gym.eval import robustness as rb
 
     if args.robustness is not None and args.sweep is not None:
         raise ValueError("--robustness and --sweep are two studies; pass one of them")
@@ -98,9 +98,9 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     :param args: pam-eval's parsed arguments with :func:`add_arguments`' flags
     :param argv: the command line, for the report (optional)
     """
-    from eval.executors import make_executor
-    from eval.robustness import run_study, summarize
-    from eval.robustness_report import summary_table, sweep_table, write_outputs
+    from pam_gym.eval.executors import make_executor
+    from pam_gym.eval.robustness import run_study, summarize
+    from pam_gym.eval.robustness_report import summary_table, sweep_table, write_outputs
 
     def fail(err: BaseException) -> int:
         sys.stderr.write(f"{PROG}: error: {_one_line(err)}\n")
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     try:
         overrides: dict[str, Any] = {}
         if getattr(args, "model", None):
-            from eval.cli import _model_overrides  # exits 2 itself on a bad --model
+            from pam_gym.eval.cli import _model_overrides  # exits 2 itself on a bad --model
 
             overrides = _model_overrides(args.model, args.controller or [])
             # absolute: Ray workers need not start in this directory

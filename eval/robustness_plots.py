@@ -7,12 +7,12 @@
   one curve per controller; a failed case is a cross on the top edge; the dotted line
   is the nominal value.
 - :func:`plot_worst`: per experiment, each controller's worst sample re-run and drawn
-  like the suite's figures (:func:`eval.plots.plot_experiment`): position and reference
+  like the suite's figures (:func:`pam_gym.eval.plots.plot_experiment`): position and reference
   above, error below.
 - :func:`save_figures`: all of them into the study's folder.
 
 "Headline error": the max error, or the steady-state error for the step
-(:func:`eval.robustness.primary_metric`).
+(:func:`pam_gym.eval.robustness.primary_metric`).
 """
 
 from __future__ import annotations
@@ -29,9 +29,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-
-from eval.experiments import get_experiment  # noqa: E402
-from eval.robustness import (  # noqa: E402
+from pam_gym.eval.experiments import get_experiment  # noqa: E402
+from pam_gym.eval.robustness import (  # noqa: E402
     NOMINAL_POINT,
     PARAMETERS,
     Case,
@@ -168,9 +167,9 @@ def worst_cases(frame: pd.DataFrame, spec: StudySpec) -> list[Case]:
 
 
 def plot_worst(traces: list[Any], experiment: str, spec: StudySpec) -> Figure:
-    """:func:`eval.plots.plot_experiment` of each controller's worst trace; the legend
+    """:func:`pam_gym.eval.plots.plot_experiment` of each controller's worst trace; the legend
     names the sample (``#i``; a sweep's point by its value)."""
-    from eval.plots import plot_experiment
+    from pam_gym.eval.plots import plot_experiment
 
     what = "sample" if spec.kind == "monte_carlo" else spec.grid.name
     return plot_experiment(traces, get_experiment(experiment),
@@ -188,7 +187,7 @@ def save_figures(result: StudyResult, out_dir: str | Path, executor: Any = None,
     """Write ``distributions.png`` (Monte Carlo) or ``sweep_<name>.png``, and
     ``worst_<experiment>.png``; returns the paths.
 
-    :param executor: an open :class:`eval.executors.Executor` to re-run the worst cases
+    :param executor: an open :class:`pam_gym.eval.executors.Executor` to re-run the worst cases
         with (default: one after the other in this process)
     """
     spec, frame = result.spec, result.frame

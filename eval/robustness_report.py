@@ -1,6 +1,6 @@
 """The files of a robustness study: ``cases.csv``, ``summary.csv``, ``report.md``, figures.
 
-:func:`write_outputs` writes them from a :class:`eval.robustness.StudyResult`;
+:func:`write_outputs` writes them from a :class:`pam_gym.eval.robustness.StudyResult`;
 :func:`summary_table` and :func:`sweep_table` are the tables the CLI prints and the report
 holds. Errors in mm; the Monte Carlo cells read "median / p95 / worst (#sample)".
 """
@@ -13,9 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-
-from eval.report import format_table
-from eval.robustness import (
+from pam_gym.eval.report import format_table
+from pam_gym.eval.robustness import (
     DISTRIBUTION_PARAMETER,
     PARAMETERS,
     StudyResult,
@@ -24,7 +23,7 @@ from eval.robustness import (
     sensitivity,
     summarize,
 )
-from eval.suite import _one_line
+from pam_gym.eval.suite import _one_line
 
 __all__ = ["report_markdown", "summary_table", "sweep_table", "write_outputs"]
 
@@ -179,7 +178,7 @@ def write_outputs(result: StudyResult, plots: bool = True, command: str | None =
 
     :param plots: also the figures (the worst cases are re-run to get their traces)
     :param on_failure: called with a one-line message if a figure fails (default: ignored)
-    :param executor: an open :class:`eval.executors.Executor` for re-running the worst
+    :param executor: an open :class:`pam_gym.eval.executors.Executor` for re-running the worst
         cases (default: this process)
     :return: the paths written
     """
@@ -195,7 +194,7 @@ def write_outputs(result: StudyResult, plots: bool = True, command: str | None =
     summary.to_csv(written[1], index=False)
     images: list[Path] = []
     if plots and len(frame):
-        from eval.robustness_plots import save_figures
+        from pam_gym.eval.robustness_plots import save_figures
 
         try:
             images = save_figures(result, out, executor=executor)

@@ -4,7 +4,7 @@
 with the seed, resets the controller with the control period and loops ``act(obs)`` ->
 ``env.step`` until the episode is truncated, recording the TRUE state from ``info``
 (controllers see only the observation) into preallocated arrays: a :class:`Trace`.
-:mod:`eval.suite` runs it for every controller x experiment x seed and scores it.
+:mod:`pam_gym.eval.suite` runs it for every controller x experiment x seed and scores it.
 
 Seed ``s`` means ``env.reset(seed=s)`` and a freshly reset controller, so the same seed
 reproduces a trace bit for bit.
@@ -20,8 +20,8 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from pam_gym.eval.experiments import Experiment, get_experiment
 
-from eval.experiments import Experiment, get_experiment
 from pam_gym.lab import LabConfig
 from pam_gym.observation import OBS_FIELDS
 from pam_gym.params import PAMParams
@@ -101,7 +101,7 @@ def make_env(
 ) -> gym.Env:
     """``gym.make("PAM-Track-v0")`` for an experiment's reference (env checker off).
 
-    :param experiment: experiment id or :class:`~eval.experiments.Experiment`
+    :param experiment: experiment id or :class:`~pam_gym.eval.experiments.Experiment`
     :param fidelity: ``"lab"``, ``"ideal"`` or a :class:`pam_gym.lab.LabConfig`
     :param params: plant parameters: preset name, overrides dict or PAMParams (None:
         ``reconstructed``)
@@ -122,7 +122,7 @@ def make_controller(spec: Any, overrides: Mapping[str, Any] | None = None) -> An
     """A fresh controller from a registered name (``controllers.make(name,
     **overrides)``) or a ``(label, factory)`` pair; an instance is returned as is."""
     if isinstance(spec, str):
-        import controllers
+        from pam_gym import controllers
 
         return controllers.make(spec, **dict(overrides or {}))
     if isinstance(spec, tuple):
@@ -155,8 +155,8 @@ def run_episode(
 
     :param controller: a registered name (made with ``controllers.make(name,
         **controller_overrides)``), a ``(label, factory)`` pair, or a controller
-        instance following :class:`controllers.base.Controller` (reset before use)
-    :param experiment: experiment id (:data:`~eval.experiments.EXPERIMENT_IDS`)
+        instance following :class:`pam_gym.controllers.base.Controller` (reset before use)
+    :param experiment: experiment id (:data:`~pam_gym.eval.experiments.EXPERIMENT_IDS`)
     :param seed: seed for ``env.reset(seed=seed)``
     :param fidelity: ``"lab"`` (default), ``"ideal"`` or a LabConfig
     :param params: plant parameters (None: ``reconstructed``)
@@ -186,7 +186,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
     until truncation, recording ``info`` into preallocated arrays.
 
     :param env: a ``PAM-Track-v0`` env built for the experiment's reference
-    :param ctrl: a controller following :class:`controllers.base.Controller`
+    :param ctrl: a controller following :class:`pam_gym.controllers.base.Controller`
     :param label: the controller's label in the trace
     :raises EpisodeTerminatedError: the env terminated early.
     :raises RuntimeError: the env ran past the reference's length

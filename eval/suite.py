@@ -1,7 +1,7 @@
 """The suite: every controller x experiment x seed, scored into one tidy frame.
 
-:func:`run_suite` runs :func:`eval.runner.run_episode`'s loop for each combination,
-scores each run (:func:`score`, :mod:`eval.metrics`) into one row and never lets one
+:func:`run_suite` runs :func:`pam_gym.eval.runner.run_episode`'s loop for each combination,
+scores each run (:func:`score`, :mod:`pam_gym.eval.metrics`) into one row and never lets one
 failure lose the others; :func:`evaluate` is ``run_suite(...).frame``. Several seeds are
 summarised by their mean and sample standard deviation (ddof = 1, :func:`summarize`).
 """
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from pam_gym.eval import metrics
+from pam_gym.eval.experiments import EXPERIMENT_IDS, Experiment, get_experiment
+from pam_gym.eval.runner import Trace, controller_label, make_controller, make_env, run_loop
 
-from eval import metrics
-from eval.experiments import EXPERIMENT_IDS, Experiment, get_experiment
-from eval.runner import Trace, controller_label, make_controller, make_env, run_loop
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams, resolve_params
 
@@ -57,7 +57,7 @@ COLUMNS: tuple[str, ...] = (
 
 # --- scoring --------------------------------------------------------------------------
 def score(trace: Trace, experiment: str | Experiment, params: PAMParams) -> dict[str, float]:
-    """Every metric of :data:`METRIC_COLUMNS` for one trace (:mod:`eval.metrics`).
+    """Every metric of :data:`METRIC_COLUMNS` for one trace (:mod:`pam_gym.eval.metrics`).
 
     - ``max_error_mm``: max |x - x_D| over the experiment's max-error window (NaN if none)
     - ``ss_error_mm``: max |x - x_D| over its steady-state windows (NaN if none)
@@ -150,7 +150,7 @@ def validate(
         raise ValueError("no controller given; pass at least one, e.g. ['pismc']")
     names = [c for c in ctrl_list if isinstance(c, str)]
     if names:
-        import controllers as registry
+        from pam_gym import controllers as registry
 
         known = registry.available()
         unknown = [c for c in names if c not in known]

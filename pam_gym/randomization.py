@@ -29,7 +29,7 @@ draws nothing. "Factor" fields multiply the value of the plant or lab they are g
 the others replace it.
 
 The last five fields are off by default, so ``randomize=True`` (training) draws exactly
-the first seven; they exist for robustness studies (:mod:`eval.robustness`). They come
+the first seven; they exist for robustness studies (:mod:`pam_gym.eval.robustness`). They come
 last in the draw order, so switching them on leaves the first seven draws of a seed
 unchanged. A larger ``damping_scale`` or ``friction_scale``, or a lighter mass, makes the
 plant stiffer: the env then takes more RK4 sub-steps per period

@@ -17,12 +17,13 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
-import controllers  # noqa: E402
+from pam_gym.baselines import POLICIES_DIR  # noqa: E402
+from pam_gym.baselines.config import ALGOS, ConfigError, default_config_path, load_config  # noqa: E402
+from pam_gym.baselines.policy import PolicyController  # noqa: E402
+from pam_gym.baselines.train import main, train  # noqa: E402
+
 import pam_gym  # noqa: E402, F401
-from baselines import POLICIES_DIR  # noqa: E402
-from baselines.config import ALGOS, ConfigError, default_config_path, load_config  # noqa: E402
-from baselines.policy import PolicyController  # noqa: E402
-from baselines.train import main, train  # noqa: E402
+from pam_gym import controllers  # noqa: E402
 
 # Tiny budgets: each algorithm learns for a few hundred steps (seconds).
 _TINY = {
@@ -44,7 +45,7 @@ def _tiny_config(algo: str, folder: Path) -> Path:
 def _ensure_registered(algo: str) -> None:
     # The lead registers these in controllers/__init__.py; until then, do it here.
     if algo not in controllers.available():
-        controllers.register_lazy(algo, f"baselines.policy:make_{algo}")
+        controllers.register_lazy(algo, f"pam_gym.baselines.policy:make_{algo}")
 
 
 @pytest.fixture(scope="module", params=ALGOS)
@@ -112,7 +113,7 @@ def test_save_load_round_trip_gives_identical_actions(tiny_run):
 # --- the policy as a controller -------------------------------------------------------------
 @pytest.mark.parametrize("algo", ALGOS)
 def test_shipped_policy_loads_by_name_and_scores_finite_figures(algo):
-    import eval as harness
+    from pam_gym import eval as harness
 
     _ensure_registered(algo)
     ctrl = controllers.make(algo)
@@ -209,7 +210,7 @@ def test_cli_bad_arguments_exit_2_with_one_line(args, tmp_path, capsys):
 
 def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
     (tmp_path / "keep.txt").write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "baselines.train", "--algo", "ppo",
+    proc = subprocess.run([sys.executable, "-m", "pam_gym.baselines.train", "--algo", "ppo",
                            "--out", str(tmp_path)], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2
@@ -219,9 +220,8 @@ def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
 
 
 def test_an_interrupted_run_saves_a_checkpoint_and_says_where(tmp_path, monkeypatch, capsys):
+    import pam_gym.baselines.train as bt
     from stable_baselines3.common.callbacks import BaseCallback
-
-    import baselines.train as bt
 
     class Interrupt(BaseCallback):
         def _on_step(self) -> bool:

@@ -10,12 +10,12 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from pam_gym.controllers import registry
+from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
+from pam_gym.controllers.pismc import PISMC, sat
+from pam_gym.controllers.smc import ModelObserver, third_order_model
 
-import controllers
-from controllers import registry
-from controllers.filters import BackwardDifference, Integrator, LowPass
-from controllers.pismc import PISMC, sat
-from controllers.smc import ModelObserver, third_order_model
+from pam_gym import controllers
 from pam_gym.dynamics import derivative, equilibrium_pressure
 from pam_gym.muscle import acceleration
 from pam_gym.observation import OBS_BOUNDS, OBS_SIZE, decode, fill_observation
@@ -117,7 +117,7 @@ def test_third_party_registration_by_decorator() -> None:
 
 def test_lazy_registration_imports_only_on_make(tmp_path, monkeypatch) -> None:
     (tmp_path / "lazy_ctrl_mod.py").write_text(
-        "from controllers.pid import PID\n\ndef make_it(**kw):\n    return PID(**kw)\n"
+        "from pam_gym.controllers.pid import PID\n\ndef make_it(**kw):\n    return PID(**kw)\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     controllers.register_lazy("test_lazy", "lazy_ctrl_mod:make_it")
@@ -142,7 +142,7 @@ def test_lazy_registration_imports_only_on_make(tmp_path, monkeypatch) -> None:
 
 def test_entry_points_are_discovered_lazily(monkeypatch) -> None:
     ep = importlib.metadata.EntryPoint(
-        name="test_ep_pid", value="controllers.pid:PID", group=registry.ENTRY_POINT_GROUP
+        name="test_ep_pid", value="pam_gym.controllers.pid:PID", group=registry.ENTRY_POINT_GROUP
     )
     calls = []
 
@@ -406,7 +406,8 @@ def test_controller_tracks_a_step_to_20_mm_on_the_ideal_plant(name: str, ideal_s
 def test_import_controllers_does_not_import_torch() -> None:
     import subprocess
 
-    code = "import sys, controllers; controllers.available(); print('torch' in sys.modules)"
+    code = ("import sys; from pam_gym import controllers; controllers.available(); "
+            "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from pam_gym.eval.experiments import EXPERIMENTS
+from pam_gym.eval.paper import TABLE4
+from pam_gym.eval.report import comparison_table, step_table, write_outputs
+from pam_gym.eval.runner import Trace
+from pam_gym.eval.suite import COLUMNS, run_suite, score, summarize
 
-import eval as ev
-from eval.experiments import EXPERIMENTS
-from eval.paper import TABLE4
-from eval.report import comparison_table, step_table, write_outputs
-from eval.runner import Trace
-from eval.suite import COLUMNS, run_suite, score, summarize
+from pam_gym import eval as ev
 from pam_gym.observation import decode
 from pam_gym.params import preset
 
@@ -197,7 +197,7 @@ def test_pismc_reproduces_table_4_within_25_percent_at_lab_fidelity() -> None:
 
 
 def test_headline_table_has_one_row_per_controller_beside_the_paper() -> None:
-    from eval.report import headline_table
+    from pam_gym.eval.report import headline_table
 
     frame = pd.DataFrame(
         [

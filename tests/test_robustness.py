@@ -12,13 +12,13 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
+from pam_gym.eval import executors
+from pam_gym.eval import robustness as rb
+from pam_gym.eval import robustness_cli as rc
+from pam_gym.eval.robustness_report import write_outputs
+from pam_gym.eval.runner import EpisodeTerminatedError
 
-import controllers
-from eval import executors
-from eval import robustness as rb
-from eval import robustness_cli as rc
-from eval.robustness_report import write_outputs
-from eval.runner import EpisodeTerminatedError
+from pam_gym import controllers
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.params import preset
@@ -272,7 +272,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def test_pam_eval_parses_the_study_flags() -> None:
-    from eval.cli import _parser as pam_eval_parser
+    from pam_gym.eval.cli import _parser as pam_eval_parser
 
     p = pam_eval_parser()  # pam-eval's parser carries rc.add_arguments' flags
     args = p.parse_args(["-c", "pid", "--robustness", "3", "--workers", "2"])
@@ -348,7 +348,7 @@ def test_an_unwritable_out_folder_exits_2(tmp_path, capsys) -> None:
 
 
 def test_pam_eval_main_runs_a_study_and_writes_its_summary(tmp_path) -> None:
-    from eval.cli import main
+    from pam_gym.eval.cli import main
 
     argv = ["--controller", "pid", "--robustness", "1", "--experiments", "step",
             "--fidelity", "ideal", "--workers", "1", "--out", str(tmp_path), "--no-plots"]
