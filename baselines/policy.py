@@ -40,6 +40,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 from pam_gym.baselines import POLICIES_DIR
 from pam_gym.baselines.config import ALGOS, parse_config
 

@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
+
 from pam_gym.baselines.config import (
     ALGOS,
     ENV_ID,

@@ -29,8 +29,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
-from pam_gym.controllers.filters import check_sample_time
 
+from pam_gym.controllers.filters import check_sample_time
 from pam_gym.observation import OBS_SIZE, Measurement, decode
 
 __all__ = [

@@ -57,7 +57,6 @@ from dataclasses import dataclass
 
 from pam_gym.controllers.base import BaseController, gain
 from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
-
 from pam_gym.observation import Measurement
 
 __all__ = ["PISMC", "PISMCGains", "sat"]

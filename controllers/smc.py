@@ -95,12 +95,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from pam_gym.controllers.base import BaseController, gain
-from pam_gym.controllers.filters import Integrator
 
 from pam_gym._index import KAV, MU, PATM, PS, C, R, T
 from pam_gym._index import K as K_SPRING
 from pam_gym._index import M as MASS
+from pam_gym.controllers.base import BaseController, gain
+from pam_gym.controllers.filters import Integrator
 from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
 from pam_gym.observation import Measurement

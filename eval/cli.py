@@ -159,7 +159,6 @@ def _check_writable(out: str) -> Path:
 def _validate(args: argparse.Namespace) -> dict:
     """Every argument checked before anything runs (exit 2 on the first bad one)."""
     from pam_gym.eval.experiments import EXPERIMENT_IDS
-
     from pam_gym.params import resolve_params
 
     if not args.controller:
@@ -197,9 +196,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return robustness_cli.run(args, argv)
     checked = _validate(args)
 
+    from tqdm.auto import tqdm
+
     from pam_gym.eval.report import comparison_table, step_table, write_outputs
     from pam_gym.eval.suite import run_suite
-    from tqdm.auto import tqdm
 
     def warn(message: str) -> None:
         tqdm.write(f"{PROG}: warning: {message}", file=sys.stderr)

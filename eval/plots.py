@@ -20,11 +20,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
 from pam_gym.eval.experiments import Experiment, get_experiment  # noqa: E402
 from pam_gym.eval.metrics import SETTLING_BAND_M, window_mask  # noqa: E402
 from pam_gym.eval.paper import TABLE4  # noqa: E402
 from pam_gym.eval.runner import Trace  # noqa: E402
-
 from pam_gym.references import make_reference  # noqa: E402
 
 __all__ = ["plot_experiment", "plot_phase_plane", "save_all"]

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pandas as pd
+
 from pam_gym.eval.experiments import EXPERIMENTS
 from pam_gym.eval.paper import LITERATURE, PAPER_STEP, TABLE4
 from pam_gym.eval.suite import METRIC_COLUMNS, SuiteResult, _one_line, summarize

@@ -96,11 +96,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from pam_gym.errors import SimulationError
 from pam_gym.eval.experiments import get_experiment
 from pam_gym.eval.runner import EpisodeTerminatedError
 from pam_gym.eval.suite import METRIC_COLUMNS, _one_line, score, validate
-
-from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.randomization import DomainRandomization
@@ -752,8 +752,9 @@ def run_study(
         began); default ``warnings.warn``
     :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study
     """
-    from pam_gym.eval.executors import Executor, LostCase, make_executor
     from tqdm.auto import tqdm
+
+    from pam_gym.eval.executors import Executor, LostCase, make_executor
 
     if max_cases is not None:
         max_cases = _count(max_cases, "max_cases")

@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
 from pam_gym.eval.experiments import get_experiment  # noqa: E402
 from pam_gym.eval.robustness import (  # noqa: E402
     NOMINAL_POINT,

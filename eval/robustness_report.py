@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
 from pam_gym.eval.report import format_table
 from pam_gym.eval.robustness import (
     DISTRIBUTION_PARAMETER,

@@ -20,8 +20,8 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from pam_gym.eval.experiments import Experiment, get_experiment
 
+from pam_gym.eval.experiments import Experiment, get_experiment
 from pam_gym.lab import LabConfig
 from pam_gym.observation import OBS_FIELDS
 from pam_gym.params import PAMParams

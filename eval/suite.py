@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
 from pam_gym.eval import metrics
 from pam_gym.eval.experiments import EXPERIMENT_IDS, Experiment, get_experiment
 from pam_gym.eval.runner import Trace, controller_label, make_controller, make_env, run_loop
-
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams, resolve_params
 

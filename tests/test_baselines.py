@@ -17,13 +17,12 @@ import yaml
 
 pytest.importorskip("stable_baselines3")
 
+import pam_gym  # noqa: E402, F401
+from pam_gym import controllers  # noqa: E402
 from pam_gym.baselines import POLICIES_DIR  # noqa: E402
 from pam_gym.baselines.config import ALGOS, ConfigError, default_config_path, load_config  # noqa: E402
 from pam_gym.baselines.policy import PolicyController  # noqa: E402
 from pam_gym.baselines.train import main, train  # noqa: E402
-
-import pam_gym  # noqa: E402, F401
-from pam_gym import controllers  # noqa: E402
 
 # Tiny budgets: each algorithm learns for a few hundred steps (seconds).
 _TINY = {
@@ -220,8 +219,9 @@ def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
 
 
 def test_an_interrupted_run_saves_a_checkpoint_and_says_where(tmp_path, monkeypatch, capsys):
-    import pam_gym.baselines.train as bt
     from stable_baselines3.common.callbacks import BaseCallback
+
+    import pam_gym.baselines.train as bt
 
     class Interrupt(BaseCallback):
         def _on_step(self) -> bool:

@@ -6,11 +6,11 @@ import sys
 
 import pandas as pd
 import pytest
+
+from pam_gym import controllers
 from pam_gym.eval.cli import main
 from pam_gym.eval.experiments import EXPERIMENT_IDS
 from pam_gym.eval.suite import COLUMNS
-
-from pam_gym import controllers
 
 
 def _exit_code(argv, capsys) -> tuple[int, str, str]:

@@ -10,12 +10,12 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+
+from pam_gym import controllers
 from pam_gym.controllers import registry
 from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
 from pam_gym.controllers.pismc import PISMC, sat
 from pam_gym.controllers.smc import ModelObserver, third_order_model
-
-from pam_gym import controllers
 from pam_gym.dynamics import derivative, equilibrium_pressure
 from pam_gym.muscle import acceleration
 from pam_gym.observation import OBS_BOUNDS, OBS_SIZE, decode, fill_observation

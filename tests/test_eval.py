@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+
+from pam_gym import eval as ev
 from pam_gym.eval.experiments import EXPERIMENTS
 from pam_gym.eval.paper import TABLE4
 from pam_gym.eval.report import comparison_table, step_table, write_outputs
 from pam_gym.eval.runner import Trace
 from pam_gym.eval.suite import COLUMNS, run_suite, score, summarize
-
-from pam_gym import eval as ev
 from pam_gym.observation import decode
 from pam_gym.params import preset
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from pam_gym.eval import metrics as m
 from pam_gym.eval.experiments import EXPERIMENT_IDS, EXPERIMENTS
 from pam_gym.eval.paper import LITERATURE, TABLE4
-
 from pam_gym.params import preset
 from pam_gym.references import make_reference
 from pam_gym.valve import mass_flow

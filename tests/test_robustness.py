@@ -12,14 +12,14 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
+
+from pam_gym import controllers
+from pam_gym.errors import SimulationError
 from pam_gym.eval import executors
 from pam_gym.eval import robustness as rb
 from pam_gym.eval import robustness_cli as rc
 from pam_gym.eval.robustness_report import write_outputs
 from pam_gym.eval.runner import EpisodeTerminatedError
-
-from pam_gym import controllers
-from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.params import preset
 from pam_gym.randomization import DomainRandomization
