@@ -14,8 +14,9 @@ key                 meaning
 ``env_kwargs``      keyword arguments of ``gym.make("PAM-Track-v0", ...)``
 ``normalize``       ``true``, ``false``, or a string/dict of ``VecNormalize`` kwargs
                     (``"{'norm_obs': True, 'norm_reward': False}"``)
-``policy_kwargs``   a Python expression (``"dict(net_arch=[64, 64])"``; ``nn`` is
-                    ``torch.nn``)
+``policy_kwargs``   a dict, or an expression string as rl-zoo3 writes them
+                    (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``), read as
+                    data by :mod:`pam_gym.baselines.safe_eval`, never executed
 ``noise_type``      ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy), with
 ``noise_std``       its standard deviation
 ``lin_<x>``         a learning rate or clip range decaying linearly from x to 0
@@ -125,12 +126,13 @@ def load_config(algo: str, path: str | Path | None = None) -> TrainConfig:
 
 
 def _eval_expr(text: str, where: str) -> Any:
-    import torch.nn as nn  # rl-zoo3 evaluates these strings with ``nn`` in scope
+    """A config string read as data (:func:`pam_gym.baselines.safe_eval.literal`)."""
+    from pam_gym.baselines.safe_eval import UnsafeExpressionError, literal
 
     try:
-        return eval(text, {"nn": nn, "dict": dict, "list": list})  # noqa: S307 (zoo format)
-    except Exception as err:  # noqa: BLE001 - any error is a bad config
-        raise ConfigError(f"{where}: cannot evaluate {text!r}: {err}") from None
+        return literal(text)
+    except UnsafeExpressionError as err:
+        raise ConfigError(f"{where}: cannot read {text!r}: {err}") from None
 
 
 def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> TrainConfig:
