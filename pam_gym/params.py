@@ -237,6 +237,8 @@ def resolve_params(
     :param overrides: further field overrides applied on top, SI units.
     :raises ValueError: an unknown field name (the message lists the valid ones) or an
         impossible value.
+    :raises TypeError: a value that is not a real number (a bool, None, a string, a
+        sequence), naming the field.
     """
     if params is None:
         base = preset("reconstructed")
@@ -259,5 +261,17 @@ def resolve_params(
             f"unknown plant parameter(s) {', '.join(unknown)}; valid names: "
             + ", ".join(_FIELD_NAMES)
         )
-    values = {name: float(v) for name, v in overrides.items()}
+    values = {name: _real(name, v) for name, v in overrides.items()}
     return dataclasses.replace(base, **values)
+
+
+def _real(name: str, value: object) -> float:
+    """One override as a float, refusing anything that is not a real number by type."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
+                                                          np.floating)):
+        nominal = preset("reconstructed")
+        raise TypeError(
+            f"plant parameter {name} = {value!r} ({type(value).__name__}) must be a real "
+            f"number ({nominal.describe()[name]}); pass e.g. {name}={getattr(nominal, name)!r}"
+        )
+    return float(value)
