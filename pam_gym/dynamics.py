@@ -10,10 +10,15 @@ stiff in its mechanical mode (eigenvalue about -3173 1/s at mid-stroke, up to ab
 1/s at supply pressure), which caps the stable RK4 step at 0.69 ms over the workspace, so
 RK4 at 1 ms diverges; two 0.5 ms sub-steps per 1 ms sample are stable everywhere and
 match a tight LSODA solution to about 10 nm and well under 1 Pa
-(tests/test_integrator.py). The sub-step also follows the plant: the fastest mode is
-about (c + mu (Ps - Patm)) / M, so a plant with more friction or less mass gets shorter
-sub-steps (:func:`max_stable_substep`; ``geometry_fixed``'s mu = 15.1 mm s needs 7 per
-millisecond), never more than 75 % of RK4's real-axis stability limit.
+(tests/test_integrator.py). The sub-step also follows the plant: its fastest mode is
+the mass on the damping b = c + mu (Ps - Patm) and on the stiffness k_eff = k (spring)
++ Ps A^2 / V (the air column) + Pg |dA/dx| (the shrinking area), bounded by
+``b / 2M + sqrt((b / 2M)^2 + k_eff / M)`` whether the mode is real or oscillatory, so a
+lighter, stiffer or more damped plant gets shorter sub-steps (:func:`max_stable_substep`;
+``geometry_fixed``'s mu = 15.1 mm s needs 7 per millisecond, a spring of 1e7 N/m 4), never
+more than 75 % of RK4's stability limit. A plant that would need more than
+:data:`MAX_SUBSTEPS` sub-steps per control period is refused (:func:`substeps_for`):
+it could only be simulated frozen or hours slow.
 The spool's first-order lag is integrated exactly: within a sub-step of length h the
 spool is u_cmd + (u0 - u_cmd) exp(-t / tau), evaluated at the RK4 stage times.
 """
@@ -25,12 +30,13 @@ import math
 import numpy as np
 from numba import njit
 
-from pam_gym._index import MU, PATM, PS, C, K, M
+from pam_gym._index import L0, MU, PATM, PS, B, C, K, M, N
 from pam_gym.chamber import pressure_rate
 from pam_gym.muscle import acceleration, force_area
 
 __all__ = [
     "MAX_SUBSTEP_S",
+    "MAX_SUBSTEPS",
     "derivative",
     "rhs",
     "advance",
@@ -45,6 +51,8 @@ MAX_SUBSTEP_S = 0.5e-3
 RK4_REAL_LIMIT = 2.7853
 #: Fraction of that limit a sub-step may use.
 STABILITY_FRACTION = 0.75
+#: Most RK4 sub-steps one control period may take; a plant that needs more is refused.
+MAX_SUBSTEPS = 10_000
 
 
 @njit(cache=True, inline="always")
@@ -124,18 +132,37 @@ def equilibrium_pressure(x: float, p: np.ndarray) -> float:
     return p[PATM] + p[K] * x / force_area(x, p)
 
 
-def max_stable_substep(p: np.ndarray) -> float:
-    """Longest RK4 sub-step that stays stable on this plant, with margin, s.
+def fastest_rate(p: np.ndarray) -> float:
+    """Upper bound on the magnitude of the plant's fastest eigenvalue, 1/s (eq 4, 14, 15).
 
-    The fastest mode is the mass damped by viscous and pressure friction, at most
-    lambda = (c + mu (Ps - Patm)) / M (eq 4 at supply pressure; -4051 1/s for
-    ``reconstructed``, within 0.4 % of the Jacobian's -4038). The sub-step is
-    ``STABILITY_FRACTION * RK4_REAL_LIMIT / lambda``, capped at ``MAX_SUBSTEP_S``.
+    Eq 4 linearised is ``M x'' + b x' + k_eff x``: damping ``b = c + mu (Ps - Patm)`` (the
+    friction at supply pressure), stiffness ``k_eff = k + Ps A^2 / V + (Ps - Patm) |A'|``
+    (spring, air column at supply pressure, area change), A and V taken at x = 0 where
+    A is largest and V smallest, ``|A'| = 6 L0 / (4 pi n^2)``. Both roots of
+    ``M s^2 + b s + k_eff`` lie within ``b / 2M + sqrt((b / 2M)^2 + k_eff / M)``; for
+    ``reconstructed`` that is 4086 1/s against the Jacobian's 4038 at supply pressure.
 
     :param p: packed parameters.
     """
-    rate = (p[C] + p[MU] * (p[PS] - p[PATM])) / p[M]
-    return min(MAX_SUBSTEP_S, STABILITY_FRACTION * RK4_REAL_LIMIT / rate)
+    wind = 4.0 * math.pi * p[N] ** 2
+    area = (3.0 * p[L0] ** 2 - p[B] ** 2) / wind
+    volume = p[L0] * (p[B] ** 2 - p[L0] ** 2) / wind
+    gauge = p[PS] - p[PATM]
+    k_eff = p[K] + p[PS] * area * area / volume + gauge * 6.0 * p[L0] / wind
+    half = (p[C] + p[MU] * gauge) / (2.0 * p[M])
+    return half + math.sqrt(half * half + k_eff / p[M])
+
+
+def max_stable_substep(p: np.ndarray) -> float:
+    """Longest RK4 sub-step that stays stable on this plant, with margin, s.
+
+    ``STABILITY_FRACTION * RK4_REAL_LIMIT / fastest_rate(p)`` (RK4's stability region
+    reaches 2.79 on the real axis and 2.83 on the imaginary one), capped at
+    ``MAX_SUBSTEP_S``.
+
+    :param p: packed parameters.
+    """
+    return min(MAX_SUBSTEP_S, STABILITY_FRACTION * RK4_REAL_LIMIT / fastest_rate(p))
 
 
 def substeps_for(period_s: float, p: np.ndarray | None = None) -> tuple[int, float]:
@@ -146,7 +173,18 @@ def substeps_for(period_s: float, p: np.ndarray | None = None) -> tuple[int, flo
 
     :param period_s: control period, s. :param p: packed parameters (None: only the
         0.5 ms cap, right for ``reconstructed``).
+    :raises ValueError: the period would need more than :data:`MAX_SUBSTEPS` sub-steps.
     """
     h_max = MAX_SUBSTEP_S if p is None else max_stable_substep(p)
-    n = max(1, math.ceil(period_s / h_max - 1e-9))
+    needed = period_s / h_max - 1e-9
+    if not needed <= MAX_SUBSTEPS:  # also catches nan
+        rate = float("nan") if p is None else fastest_rate(p)
+        raise ValueError(
+            f"this plant needs {needed:.3g} RK4 sub-steps per control period of "
+            f"{period_s * 1e3:.6g} ms (its fastest mode is {rate:.4g} 1/s, stable sub-step "
+            f"{h_max * 1e6:.3g} us), more than the cap of {MAX_SUBSTEPS}: it would run "
+            "frozen or hours slow. Raise the mass M, lower the stiffness k, damping c or "
+            "friction mu, or raise control_hz"
+        )
+    n = max(1, math.ceil(needed))
     return n, period_s / n

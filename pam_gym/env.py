@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from pam_gym.dynamics import substeps_for
 from pam_gym.errors import SimulationError
 from pam_gym.kernel import (
     BAD_ACTION,
@@ -133,6 +134,7 @@ def resolve_settings(
             f"control_hz = {hz:g} must lie in (0, {MAX_CONTROL_HZ:g}] Hz; the paper's rig "
             "runs at 1000.0"
         )
+    substeps_for(1.0 / hz, plant.as_array())  # refuses a plant no sub-step count can hold
     try:
         w_u, w_du = reward_weights
     except (TypeError, ValueError):
