@@ -34,9 +34,19 @@ from numba import njit
 
 __all__ = [
     "OBS_FIELDS",
+    "OBS_INDEX",
     "OBS_SCALES",
     "OBS_BOUNDS",
     "OBS_SIZE",
+    "OBS_X_MEAS",
+    "OBS_P_MEAS",
+    "OBS_X_REF",
+    "OBS_V_REF",
+    "OBS_A_REF",
+    "OBS_J_REF",
+    "OBS_ERROR_MEAS",
+    "OBS_V_MEAS",
+    "OBS_U_PREV",
     "Measurement",
     "decode",
     "fill_observation",
@@ -57,11 +67,28 @@ OBS_FIELDS: tuple[tuple[str, float, str, float], ...] = (
     ("u_prev", 1.0, "action", 1.0),
 )
 OBS_SIZE = len(OBS_FIELDS)
+#: Field name -> its index in the observation.
+OBS_INDEX: dict[str, int] = {f[0]: i for i, f in enumerate(OBS_FIELDS)}
+#: Scale of each field, SI units (the observation is the quantity divided by it).
 OBS_SCALES = np.array([f[1] for f in OBS_FIELDS], dtype=np.float64)
+#: Bound of each scaled field: the observation space is [-OBS_BOUNDS, OBS_BOUNDS].
 OBS_BOUNDS = np.array([f[3] for f in OBS_FIELDS], dtype=np.float32)
+OBS_SCALES.setflags(write=False)
+OBS_BOUNDS.setflags(write=False)
+
+# The index of each field, as plain integers that numba folds into the compiled code.
+OBS_X_MEAS = OBS_INDEX["x_meas"]
+OBS_P_MEAS = OBS_INDEX["p_meas"]
+OBS_X_REF = OBS_INDEX["x_ref"]
+OBS_V_REF = OBS_INDEX["v_ref"]
+OBS_A_REF = OBS_INDEX["a_ref"]
+OBS_J_REF = OBS_INDEX["j_ref"]
+OBS_ERROR_MEAS = OBS_INDEX["error_meas"]
+OBS_V_MEAS = OBS_INDEX["v_meas"]
+OBS_U_PREV = OBS_INDEX["u_prev"]
+
 DEFAULT_REWARD_WEIGHTS: tuple[float, float] = (0.01, 0.05)
 _ERR_SCALE = 1e-3  # m, the reward's error unit
-_BOUNDS = OBS_BOUNDS.copy()  # a global array: numba freezes it as a constant
 
 
 class Measurement(NamedTuple):
@@ -94,18 +121,20 @@ def fill_observation(out, x_meas, p_meas_gauge, x_ref, v_ref, a_ref, j_ref, v_me
     """Write the scaled observation (module table) into ``out`` (float32, shape (9,)).
 
     Inputs in SI units: m, Pa gauge, m, m/s, m/s^2, m/s^3, m/s, and the action.
+    ``OBS_SCALES`` and ``OBS_BOUNDS`` are global arrays, which numba compiles in as
+    constants.
     """
-    out[0] = x_meas / 0.04
-    out[1] = p_meas_gauge / 340e3
-    out[2] = x_ref / 0.04
-    out[3] = v_ref / 0.1
-    out[4] = a_ref / 1.0
-    out[5] = j_ref / 5.0
-    out[6] = (x_meas - x_ref) / 1e-3
-    out[7] = v_meas / 0.1
-    out[8] = u_prev
+    out[OBS_X_MEAS] = x_meas / OBS_SCALES[OBS_X_MEAS]
+    out[OBS_P_MEAS] = p_meas_gauge / OBS_SCALES[OBS_P_MEAS]
+    out[OBS_X_REF] = x_ref / OBS_SCALES[OBS_X_REF]
+    out[OBS_V_REF] = v_ref / OBS_SCALES[OBS_V_REF]
+    out[OBS_A_REF] = a_ref / OBS_SCALES[OBS_A_REF]
+    out[OBS_J_REF] = j_ref / OBS_SCALES[OBS_J_REF]
+    out[OBS_ERROR_MEAS] = (x_meas - x_ref) / OBS_SCALES[OBS_ERROR_MEAS]
+    out[OBS_V_MEAS] = v_meas / OBS_SCALES[OBS_V_MEAS]
+    out[OBS_U_PREV] = u_prev / OBS_SCALES[OBS_U_PREV]
     for i in range(OBS_SIZE):  # keep inside the documented bounds
-        b = _BOUNDS[i]
+        b = OBS_BOUNDS[i]
         if out[i] > b:
             out[i] = b
         elif out[i] < -b:
