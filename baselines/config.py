@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from pam_gym.registration import ENV_ID
+
 __all__ = [
     "ALGOS",
     "ENV_ID",
@@ -46,7 +48,6 @@ __all__ = [
     "parse_config",
 ]
 
-ENV_ID = "PAM-Track-v0"
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 

@@ -14,7 +14,7 @@ field           at decision j (call k = j N)
 x_meas, p_meas  the current (1 kHz) observation's values: the same sensor reading
 x_ref .. j_ref  the current observation's: the reference at the same time t_k
 error_meas      the current observation's (x_meas - x_ref)
-v_meas          (x_meas(t_k) - x_meas(t_{k-N})) / (N dt_s), divided by 0.1 m/s; 0 at j = 0
+v_meas          (x_meas(t_k) - x_meas(t_{k-N})) / (N dt_s), scaled and clipped; 0 at j = 0
 u_prev          the policy's own previous action (0 at j = 0)
 ==============  =========================================================================
 
@@ -43,6 +43,14 @@ import numpy as np
 
 from pam_gym.baselines import POLICIES_DIR
 from pam_gym.baselines.config import ALGOS, parse_config
+from pam_gym.observation import (
+    OBS_BOUNDS,
+    OBS_SCALES,
+    OBS_SIZE,
+    OBS_U_PREV,
+    OBS_V_MEAS,
+    decode,
+)
 
 __all__ = [
     "PolicyController",
@@ -53,12 +61,6 @@ __all__ = [
     "make_sac",
     "make_td3",
 ]
-
-_OBS_SIZE = 9
-_X_SCALE = 0.04  # m, observation scale of x_meas (pam_gym.observation)
-_V_SCALE = 0.1  # m/s, observation scale of v_meas
-_V_BOUND = 100.0  # bound of the scaled v_meas
-_X_MEAS, _V_MEAS, _U_PREV = 0, 7, 8
 
 
 class PolicyFiles:
@@ -182,7 +184,7 @@ class PolicyController:
         self.decimation = 1
         self.u_max_v = 2.5
         #: the last observation given to the policy (before normalisation), float32 (9,)
-        self.policy_obs = np.zeros(_OBS_SIZE, np.float32)
+        self.policy_obs = np.zeros(OBS_SIZE, np.float32)
         self.decisions = 0
         self._k = 0
         self._x_last = 0.0
@@ -200,9 +202,9 @@ class PolicyController:
         if not math.isfinite(dt_s) or dt_s <= 0.0:
             raise ValueError(f"{self.name}: dt_s = {dt_s!r} must be a positive period, s")
         if not isinstance(observation_space, gym.spaces.Box) or observation_space.shape != (
-                _OBS_SIZE,):
+                OBS_SIZE,):
             raise ValueError(f"{self.name} needs the PAM-Track observation, a Box of shape "
-                             f"({_OBS_SIZE},), got {observation_space!r}")
+                             f"({OBS_SIZE},), got {observation_space!r}")
         if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (1,):
             raise ValueError(f"{self.name} needs a Box action space of shape (1,), got "
                              f"{action_space!r}")
@@ -221,25 +223,26 @@ class PolicyController:
         self.decisions = 0
         self._x_last = 0.0
         self._action = np.zeros(1, np.float32)
-        self.policy_obs = np.zeros(_OBS_SIZE, np.float32)
+        self.policy_obs = np.zeros(OBS_SIZE, np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]."""
         if self.dt_s is None:
             raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
         obs = np.asarray(obs, dtype=np.float32)
-        if obs.shape != (_OBS_SIZE,):
-            raise ValueError(f"{self.name}: one observation of shape ({_OBS_SIZE},) "
+        if obs.shape != (OBS_SIZE,):
+            raise ValueError(f"{self.name}: one observation of shape ({OBS_SIZE},) "
                              f"expected, got {obs.shape}")
         if self._k % self.decimation == 0:
-            x = float(obs[_X_MEAS]) * _X_SCALE
+            x = decode(obs).x_meas
             p_obs = obs.copy()
             if self.decisions == 0:
                 v = 0.0
             else:
-                v = (x - self._x_last) / (self.decimation * self.dt_s) / _V_SCALE
-            p_obs[_V_MEAS] = min(max(v, -_V_BOUND), _V_BOUND)
-            p_obs[_U_PREV] = self._action[0]
+                v = (x - self._x_last) / (self.decimation * self.dt_s) / OBS_SCALES[OBS_V_MEAS]
+            bound = OBS_BOUNDS[OBS_V_MEAS]
+            p_obs[OBS_V_MEAS] = min(max(v, -bound), bound)
+            p_obs[OBS_U_PREV] = self._action[0]
             self._x_last = x
             self.policy_obs = p_obs
             self._action = self._policy_action(p_obs)

@@ -23,18 +23,12 @@ from numpy.typing import NDArray
 
 from pam_gym.eval.experiments import Experiment, get_experiment
 from pam_gym.lab import LabConfig
-from pam_gym.observation import OBS_FIELDS
+from pam_gym.observation import OBS_SCALES, OBS_X_MEAS
 from pam_gym.params import PAMParams
 from pam_gym.references import make_reference
+from pam_gym.registration import ENV_ID
 
 __all__ = ["ENV_ID", "EpisodeTerminatedError", "Trace", "make_env", "run_episode"]
-
-ENV_ID = "PAM-Track-v0"
-
-_X_MEAS_INDEX = next(i for i, f in enumerate(OBS_FIELDS) if f[0] == "x_meas")
-_X_MEAS_SCALE = OBS_FIELDS[_X_MEAS_INDEX][1]
-
-
 
 
 class EpisodeTerminatedError(RuntimeError):
@@ -214,7 +208,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
         buf[3, k] = info["voltage"]
         buf[4, k] = info["pressure"]
         buf[5, k] = info["x_dot"]
-        buf[6, k] = obs[_X_MEAS_INDEX]
+        buf[6, k] = obs[OBS_X_MEAS]
         k += 1
         if truncated:
             break
@@ -225,5 +219,5 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
                 "(the plant left its physical range)"
             )
     b = buf[:, :k].copy()
-    return Trace(label, exp.id, seed, dt_s, b[0], b[1], b[2], b[6] * _X_MEAS_SCALE,
+    return Trace(label, exp.id, seed, dt_s, b[0], b[1], b[2], b[6] * OBS_SCALES[OBS_X_MEAS],
                  b[3], b[4], b[5])
