@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -18,244 +17,34 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from pam_gym.dynamics import substeps_for
-from pam_gym.errors import SimulationError
+from pam_gym.episode import Episode, draw_episode, fill_noise
 from pam_gym.kernel import (
     BAD_ACTION,
     N_SIM,
+    NEEDS_HANDLING,
     NOISE_BLOCK,
     NOISE_EXHAUSTED,
     NOISE_I,
     NONFINITE,
-    PRE_P,
-    PRE_U,
-    PRE_V,
-    PRE_X,
-    STEP,
-    TIME,
-    VOLTAGE,
-    X_MAX_M,
-    X_MIN_M,
+    TERMINATED,
+    TRUNCATED,
     X_REF,
-    P,
-    V,
     X,
     configure,
+    read_report,
     reset_one,
+    simulation_error,
     step_one,
 )
-from pam_gym.lab import LabConfig, resolve_fidelity
+from pam_gym.lab import LabConfig
 from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, OBS_BOUNDS, OBS_SIZE
-from pam_gym.params import PAMParams, resolve_params
-from pam_gym.randomization import DomainRandomization, resolve_randomization
-from pam_gym.references import REFERENCE_IDS, Reference, make_reference, random_reference
-from pam_gym.render import RENDER_FPS, TraceBuffer, TrackRenderer
+from pam_gym.params import PAMParams
+from pam_gym.randomization import DomainRandomization
+from pam_gym.references import Reference
+from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
+from pam_gym.settings import check_reset_options, resolve_reference_spec, resolve_settings
 
-__all__ = [
-    "PAMTrackEnv",
-    "MAX_CONTROL_HZ",
-    "INFO_KEYS",
-    "TrackSettings",
-    "Episode",
-    "resolve_settings",
-    "resolve_reference_spec",
-    "draw_episode",
-]
-
-#: Highest control rate accepted, Hz (the paper's loop runs at 1 kHz).
-MAX_CONTROL_HZ = 10_000.0
-#: Keys of ``info`` at reset and at every step (SI units, see the class docstring).
-INFO_KEYS: tuple[str, ...] = ("t", "x", "x_dot", "pressure", "x_ref", "voltage")
-#: Length of the tracking trace drawn by ``render``, s.
-TRACE_S = 2.0
-
-
-# --- settings shared by the scalar and the vector env ---------------------------------
-@dataclass(frozen=True)
-class TrackSettings:
-    """The validated constructor arguments of a ``PAM-Track-v0`` env (scalar or vector).
-
-    :param params: nominal plant. :param lab: nominal lab elements.
-    :param control_hz: control rate, Hz. :param reward_weights: (w_u, w_du).
-    :param random_duration_s: length of random references, s.
-    :param randomization: per-episode domain randomisation, or None.
-    """
-
-    params: PAMParams
-    lab: LabConfig
-    control_hz: float
-    reward_weights: tuple[float, float]
-    random_duration_s: float
-    randomization: DomainRandomization | None
-
-
-@dataclass(frozen=True)
-class Episode:
-    """What one reset drew: the reference, the plant and the lab of the episode.
-
-    :param reference: the reference trajectory. :param params: the plant.
-    :param lab: the lab elements. :param n_steps: episode length, steps.
-    :param has_noise: whether the sensors are noisy (the noise block is drawn).
-    """
-
-    reference: Reference
-    params: PAMParams
-    lab: LabConfig
-    n_steps: int
-    has_noise: bool
-
-
-def _finite_number(name: str, value: Any, hint: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} = {value!r} must be a number; {hint}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value} must be finite; {hint}")
-    return value
-
-
-def resolve_settings(
-    fidelity: str | LabConfig,
-    params: PAMParams | str | Mapping[str, float] | None,
-    control_hz: float,
-    randomize: bool | DomainRandomization,
-    reward_weights: tuple[float, float],
-    random_duration_s: float,
-) -> TrackSettings:
-    """Validate the env's constructor arguments (see :class:`PAMTrackEnv`).
-
-    :raises ValueError: naming the bad value, the constraint and the fix.
-    """
-    plant = resolve_params(params)
-    lab = resolve_fidelity(fidelity)
-    hz = _finite_number("control_hz", control_hz, "pass the control rate in Hz, e.g. 1000.0")
-    if not 0.0 < hz <= MAX_CONTROL_HZ:
-        raise ValueError(
-            f"control_hz = {hz:g} must lie in (0, {MAX_CONTROL_HZ:g}] Hz; the paper's rig "
-            "runs at 1000.0"
-        )
-    substeps_for(1.0 / hz, plant.as_array())  # refuses a plant no sub-step count can hold
-    try:
-        w_u, w_du = reward_weights
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"reward_weights = {reward_weights!r} must be a pair (w_u, w_du), e.g. "
-            f"{DEFAULT_REWARD_WEIGHTS}"
-        ) from None
-    weights = []
-    for name, w in (("w_u", w_u), ("w_du", w_du)):
-        w = _finite_number(f"reward weight {name}", w, "pass a number >= 0")
-        if w < 0.0:
-            raise ValueError(f"reward weight {name} = {w:g} must be >= 0 (it is a penalty)")
-        weights.append(w)
-    duration = _finite_number(
-        "random_duration_s", random_duration_s, "pass the random references' length in s"
-    )
-    if round(duration * hz) < 1:
-        raise ValueError(
-            f"random_duration_s = {duration:g} s is shorter than one control period at "
-            f"{hz:g} Hz; pass at least {1.0 / hz:g} s (default 10.0)"
-        )
-    return TrackSettings(plant, lab, hz, (weights[0], weights[1]), duration,
-                         resolve_randomization(randomize, plant))
-
-
-def resolve_reference_spec(reference: Any, control_hz: float) -> str | Reference:
-    """``"random"`` stays a string; a paper id or a Reference becomes a checked Reference.
-
-    :param reference: an id of ``REFERENCE_IDS`` or a :class:`Reference`.
-    :param control_hz: control rate, Hz (the reference must last at least one period).
-    :raises ValueError: unknown id, wrong type, too short, or starting outside the
-        physical range [X_MIN_M, X_MAX_M].
-    """
-    if isinstance(reference, str) and reference == "random":
-        return "random"
-    try:
-        ref = make_reference(reference)
-    except TypeError as err:
-        raise ValueError(str(err)) from None
-    if round(ref.duration_s * control_hz) < 1:
-        raise ValueError(
-            f"reference {ref.name!r} lasts {ref.duration_s:g} s, shorter than one control "
-            f"period at {control_hz:g} Hz; make it longer or raise control_hz"
-        )
-    x0 = ref(0.0)[0]
-    if not X_MIN_M <= x0 <= X_MAX_M:
-        raise ValueError(
-            f"reference {ref.name!r} starts at x_D(0) = {x0 * 1e3:.4g} mm, outside the "
-            f"physical range [{X_MIN_M * 1e3:g}, {X_MAX_M * 1e3:g}] mm; start it inside"
-        )
-    return ref
-
-
-def fill_noise(rng: np.random.Generator, noise: np.ndarray, has_noise: bool) -> None:
-    """Refill a noise block in place: standard normals from ``rng``, or zeros if noise-free.
-
-    :param rng: the env's generator. :param noise: (NOISE_BLOCK, 2) float64 block.
-    :param has_noise: False for noise-free sensors (no draw is made).
-    """
-    if has_noise:
-        rng.standard_normal(out=noise)
-    else:
-        noise.fill(0.0)
-
-
-def draw_episode(
-    settings: TrackSettings,
-    reference_spec: str | Reference,
-    rng: np.random.Generator,
-    noise: np.ndarray,
-) -> Episode:
-    """Draw a new episode from ``rng`` in the fixed order both envs share.
-
-    Order: (1) plant and lab, if randomised (:meth:`DomainRandomization.sample`);
-    (2) the reference, if ``"random"`` (:func:`random_reference`); (3) the noise block
-    (NOISE_BLOCK x 2 standard normals, written into ``noise``), if the sensors are noisy.
-
-    :param settings: the env's settings. :param reference_spec: ``"random"`` or a Reference.
-    :param rng: the env's generator. :param noise: the env's noise block, written.
-    """
-    if settings.randomization is not None:
-        params, lab = settings.randomization.sample(rng, settings.params, settings.lab)
-    else:
-        params, lab = settings.params, settings.lab
-    if isinstance(reference_spec, Reference):
-        reference = reference_spec
-    else:
-        reference = random_reference(rng, settings.random_duration_s)
-    has_noise = lab.position_noise_m > 0.0 or lab.pressure_noise_pa > 0.0
-    fill_noise(rng, noise, has_noise)
-    n_steps = round(reference.duration_s * settings.control_hz)
-    return Episode(reference, params, lab, n_steps, has_noise)
-
-
-def check_reset_options(options: Mapping[str, Any] | None) -> Any:
-    """The ``reference`` reset option, or None; any other key is refused.
-
-    :raises ValueError: unknown option keys.
-    """
-    if not options:
-        return None
-    unknown = sorted(set(options) - {"reference"})
-    if unknown:
-        raise ValueError(
-            f"unknown reset option(s) {', '.join(map(repr, unknown))}; the only option is "
-            "'reference' (an id of " + ", ".join(REFERENCE_IDS) + " or a Reference)"
-        )
-    return options.get("reference")
-
-
-def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:
-    """A :class:`SimulationError` describing the failed step of one env's ``sim`` vector."""
-    s = sim.tolist()  # Python floats: their repr is plain "nan", "1.25"
-    return SimulationError(
-        f"the plant's integration became non-finite{where} at step {int(s[STEP]) + 1} "
-        f"(t = {s[TIME]:.6g} s): from state x = {s[PRE_X]!r} m, v = {s[PRE_V]!r} m/s, "
-        f"P = {s[PRE_P]!r} Pa, u_spool = {s[PRE_U]!r} V with command "
-        f"u = {s[VOLTAGE]!r} V it reached x = {s[X]!r} m, v = {s[V]!r} m/s, "
-        f"P = {s[P]!r} Pa. Reset the env; if the plant was overridden, check its "
-        "parameters (a very light or very soft plant needs a higher control_hz)"
-    )
+__all__ = ["PAMTrackEnv"]
 
 
 class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -461,10 +250,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
             self._ref_spec = resolve_reference_spec(new_ref, self._settings.control_hz)
         episode = draw_episode(self._settings, self._ref_spec, self.np_random, self._noise)
         self._start(episode)
-        t, x, x_dot, pressure, _, x_ref, voltage, _ = self._sim[:8].tolist()
-        info = {"t": t, "x": x, "x_dot": x_dot, "pressure": pressure, "x_ref": x_ref,
-                "voltage": voltage}
-        return self._obs.copy(), info
+        return self._obs.copy(), read_report(self._sim)[1]
 
     def step(
         self, action: np.ndarray
@@ -482,20 +268,20 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
             self._prepare_step()
         status = step_one(self._sim, self._p, self._breaks, self._coefs, self._sines,
                           self._noise, self._obs, a)
-        if status > 3:
+        if status & NEEDS_HANDLING:
             self._handle_status(status, a)
-        t, x, x_dot, pressure, _, x_ref, voltage, rew = self._sim[:8].tolist()
+        rew, info = read_report(self._sim)
         if self._trace is not None:
-            self._trace.push(t, x, x_ref)
+            t = info["t"]
+            self._trace.push(t, info["x"], info["x_ref"])
             if self.render_mode == "human" and t - self._last_frame_t >= 1.0 / RENDER_FPS:
                 self.render()
         return (
             self._obs.copy(),
             rew,
-            (status & 1) != 0,
-            (status & 2) != 0,
-            {"t": t, "x": x, "x_dot": x_dot, "pressure": pressure, "x_ref": x_ref,
-             "voltage": voltage},
+            (status & TERMINATED) != 0,
+            (status & TRUNCATED) != 0,
+            info,
         )
 
     def render(self) -> np.ndarray | None:
@@ -509,9 +295,10 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             self._renderer = TrackRenderer(self.params, human=self.render_mode == "human",
                                            trace_s=TRACE_S)
-        t, x, _, pressure, _, x_ref, voltage, _ = self._sim[:8].tolist()
-        self._last_frame_t = t
-        return self._renderer.draw(t, x, x_ref, pressure, voltage, self._trace.samples())
+        _, info = read_report(self._sim)
+        self._last_frame_t = info["t"]
+        return self._renderer.draw(info["t"], info["x"], info["x_ref"], info["pressure"],
+                                   info["voltage"], self._trace.samples())
 
     def close(self) -> None:
         """Release the renderer's figure."""

@@ -36,6 +36,14 @@ PRE_X ... PRE_U       state before the last step (for error messages)           
 RATE                  control rate (t_k = k / RATE exactly as documented)        Hz
 ====================  ========================================================  ========
 
+What an env reports after a reset or a step is read from these slots in one place:
+:data:`INFO_SLOTS` names the ``info`` keys (:data:`INFO_KEYS`, in this order) and the slot
+behind each, and :func:`read_report` returns ``(reward, info)`` from one ``sim``;
+:func:`step_batch` writes the same slots, :data:`REPORT_SLOTS`, as the rows of its
+``out`` array. The kernels return status bits: :data:`TERMINATED` and :data:`TRUNCATED`
+end the episode, and any bit of :data:`NEEDS_HANDLING` (:data:`NOISE_EXHAUSTED`,
+:data:`BAD_ACTION`, :data:`NONFINITE`) asks the env to act before the next step.
+
 The noise block is a (:data:`NOISE_BLOCK`, 2) array of standard normals (column 0:
 position, column 1: pressure) that the env refills from its ``np_random`` when
 :data:`NOISE_EXHAUSTED` is reported, so that a step never calls a Generator.
@@ -50,6 +58,7 @@ from numba import njit, prange
 
 from pam_gym._index import PATM, PS, U_MAX
 from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
+from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.observation import fill_observation, reward
 from pam_gym.references import evaluate_reference
@@ -61,12 +70,18 @@ __all__ = [
     "NOISE_BLOCK",
     "X_MIN_M",
     "X_MAX_M",
+    "INFO_SLOTS",
+    "INFO_KEYS",
+    "REPORT_SLOTS",
     "TERMINATED",
     "TRUNCATED",
     "NOISE_EXHAUSTED",
     "BAD_ACTION",
     "NONFINITE",
+    "NEEDS_HANDLING",
     "configure",
+    "read_report",
+    "simulation_error",
     "reset_one",
     "step_one",
     "step_batch",
@@ -79,6 +94,24 @@ STEP, NOISE_I, X_MEAS_PREV, ACTION_PREV = range(19, 23)
 PRE_X, PRE_V, PRE_P, PRE_U = range(23, 27)
 RATE = 27
 N_SIM = 28
+
+#: ``info`` key -> the slot of ``sim`` it reports, at reset and after every step (SI).
+INFO_SLOTS: dict[str, int] = {
+    "t": TIME,
+    "x": X,
+    "x_dot": V,
+    "pressure": P,
+    "x_ref": X_REF,
+    "voltage": VOLTAGE,
+}
+#: The keys of ``info``, in order.
+INFO_KEYS: tuple[str, ...] = tuple(INFO_SLOTS)
+#: The slots a step reports, in the order of :func:`step_batch`'s ``out`` rows: the
+#: ``info`` values (:data:`INFO_KEYS`), then the reward.
+REPORT_SLOTS: tuple[int, ...] = (*INFO_SLOTS.values(), REWARD)
+_REPORT_SLOTS = np.array(REPORT_SLOTS, dtype=np.int64)  # numba compiles it in
+# sim[:_N_REPORTED] holds every reported slot: read_report converts only those.
+_N_REPORTED = max(REPORT_SLOTS) + 1
 
 #: Rows of standard normals drawn at once from the env's Generator (2 columns).
 NOISE_BLOCK = 512
@@ -93,6 +126,36 @@ TRUNCATED = 2  #: the reference's end was reached (N_STEPS steps)
 NOISE_EXHAUSTED = 4  #: the noise block is used up: refill before the next step
 BAD_ACTION = 8  #: the action was NaN or inf; nothing was changed
 NONFINITE = 16  #: the integration produced a non-finite state
+#: The bits the env must act on before the next step (refill the noise, raise).
+NEEDS_HANDLING = NOISE_EXHAUSTED | BAD_ACTION | NONFINITE
+
+
+def read_report(sim: np.ndarray) -> tuple[float, dict[str, float]]:
+    """``(reward, info)`` of one env from its ``sim`` vector, as Python floats.
+
+    The reward of the last step (0 after a reset) and ``info`` with the keys and slots
+    of :data:`INFO_SLOTS`. Written out rather than looped over the table: the scalar env
+    calls it on every step (a test holds it to the table).
+    """
+    s = sim[:_N_REPORTED].tolist()  # Python floats: their repr is plain "nan", "1.25"
+    return s[REWARD], {"t": s[TIME], "x": s[X], "x_dot": s[V], "pressure": s[P],
+                       "x_ref": s[X_REF], "voltage": s[VOLTAGE]}
+
+
+def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:
+    """A :class:`SimulationError` describing the failed step of one env's ``sim`` vector.
+
+    :param where: appended to "non-finite", e.g. ``" in env 3"``.
+    """
+    s = sim.tolist()  # Python floats: their repr is plain "nan", "1.25"
+    return SimulationError(
+        f"the plant's integration became non-finite{where} at step {int(s[STEP]) + 1} "
+        f"(t = {s[TIME]:.6g} s): from state x = {s[PRE_X]!r} m, v = {s[PRE_V]!r} m/s, "
+        f"P = {s[PRE_P]!r} Pa, u_spool = {s[PRE_U]!r} V with command "
+        f"u = {s[VOLTAGE]!r} V it reached x = {s[X]!r} m, v = {s[V]!r} m/s, "
+        f"P = {s[P]!r} Pa. Reset the env; if the plant was overridden, check its "
+        "parameters (a very light or very soft plant needs a higher control_hz)"
+    )
 
 
 def configure(
@@ -231,10 +294,11 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
     :param noise: (n, NOISE_BLOCK, 2) noise blocks. :param obs: (n, 9) float32, written.
     :param actions: (n,) float64 actions. :param done: (n,) bool; on entry the envs to
         reset, on exit whether each env terminated or truncated.
-    :param out: (7, n) float64, written: rows t, x, x_dot, pressure, x_ref, voltage,
-        reward. :param terminated, truncated: (n,) bool, written.
+    :param out: (len(REPORT_SLOTS), n) float64, written: row r is slot REPORT_SLOTS[r]
+        (t, x, x_dot, pressure, x_ref, voltage, reward). :param terminated, truncated:
+        (n,) bool, written.
     :param status: (n,) int64, written: each env's status bits (0 for a reset).
-    :return: (envs whose status has any bit beyond TERMINATED/TRUNCATED, envs done).
+    :return: (envs whose status has a bit of NEEDS_HANDLING, envs done).
     """
     n_flag = 0
     n_done = 0
@@ -249,19 +313,14 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
         else:
             st = step_one(sim, params[i], b, c, s, noise[i], obs[i], actions[i])
         status[i] = st
-        out[0, i] = sim[TIME]
-        out[1, i] = sim[X]
-        out[2, i] = sim[V]
-        out[3, i] = sim[P]
-        out[4, i] = sim[X_REF]
-        out[5, i] = sim[VOLTAGE]
-        out[6, i] = sim[REWARD]
+        for r in range(_REPORT_SLOTS.shape[0]):
+            out[r, i] = sim[_REPORT_SLOTS[r]]
         term = (st & TERMINATED) != 0
         trunc = (st & TRUNCATED) != 0
         terminated[i] = term
         truncated[i] = trunc
         done[i] = term or trunc
-        if st > TERMINATED + TRUNCATED:
+        if st & NEEDS_HANDLING:
             n_flag += 1
         if term or trunc:
             n_done += 1

@@ -21,10 +21,12 @@ import numpy as np
 
 from pam_gym.params import PAMParams
 
-__all__ = ["TraceBuffer", "TrackRenderer", "RENDER_FPS"]
+__all__ = ["TraceBuffer", "TrackRenderer", "RENDER_FPS", "TRACE_S"]
 
 #: Frames per second a video of the env is played at (``metadata["render_fps"]``).
 RENDER_FPS = 50
+#: Length of the tracking trace a frame draws, s.
+TRACE_S = 2.0
 
 
 class TraceBuffer:
@@ -79,7 +81,7 @@ class TrackRenderer:
         human: bool = False,
         width_px: int = 720,
         height_px: int = 400,
-        trace_s: float = 2.0,
+        trace_s: float = TRACE_S,
     ) -> None:
         import matplotlib
         from matplotlib import cm, colors

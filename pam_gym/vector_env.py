@@ -4,7 +4,7 @@
 env is exactly a :class:`pam_gym.env.PAMTrackEnv`: the same compiled kernel
 (:func:`pam_gym.kernel.step_one`, called for every env inside
 :func:`pam_gym.kernel.step_batch`), its own ``numpy.random.Generator`` drawing its
-episodes in the same order (:func:`pam_gym.env.draw_episode`), its own reference,
+episodes in the same order (:func:`pam_gym.episode.draw_episode`), its own reference,
 plant and noise block. So env i of a vector env reset with ``seed=s`` produces bit for
 bit the observations, rewards and info of a scalar env reset with ``seed=s + i`` and
 given the same actions (and, after an autoreset, of that scalar env reset again without
@@ -25,23 +25,17 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit
 
-from pam_gym.env import (
-    INFO_KEYS,
-    TRACE_S,
-    Episode,
-    check_reset_options,
-    draw_episode,
-    fill_noise,
-    resolve_reference_spec,
-    resolve_settings,
-    simulation_error,
-)
+from pam_gym.episode import Episode, draw_episode, fill_noise
 from pam_gym.kernel import (
+    INFO_KEYS,
     N_SIM,
     NOISE_BLOCK,
     NOISE_I,
     NONFINITE,
+    REPORT_SLOTS,
     configure,
+    read_report,
+    simulation_error,
     step_batch,
 )
 from pam_gym.lab import LabConfig
@@ -49,7 +43,8 @@ from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, OBS_BOUNDS, OBS_SIZE
 from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
 from pam_gym.references import Reference
-from pam_gym.render import RENDER_FPS, TraceBuffer, TrackRenderer
+from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
+from pam_gym.settings import check_reset_options, resolve_reference_spec, resolve_settings
 
 __all__ = ["PAMTrackVectorEnv", "MAX_RENDERED_ENVS"]
 
@@ -250,9 +245,9 @@ class PAMTrackVectorEnv(VectorEnv):
         frames = []
         for i, renderer in enumerate(self._renderers):
             renderer.set_params(self.plants[i])
-            t, x, _, pressure, _, x_ref, voltage, _ = self._sims[i, :8].tolist()
-            frames.append(renderer.draw(t, x, x_ref, pressure, voltage,
-                                        self._traces[i].samples()))
+            _, info = read_report(self._sims[i])
+            frames.append(renderer.draw(info["t"], info["x"], info["x_ref"], info["pressure"],
+                                        info["voltage"], self._traces[i].samples()))
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
@@ -329,7 +324,7 @@ class PAMTrackVectorEnv(VectorEnv):
     def _run(self, actions: np.ndarray):
         n = self.num_envs
         obs = np.empty((n, OBS_SIZE), dtype=np.float32)
-        out = np.empty((7, n))
+        out = np.empty((len(REPORT_SLOTS), n))  # rows: the info values, then the reward
         terminated = np.empty(n, dtype=bool)
         truncated = np.empty(n, dtype=bool)
         self._n_flag, self._n_done = step_batch(
@@ -341,9 +336,9 @@ class PAMTrackVectorEnv(VectorEnv):
             if failed.size:
                 self._needs_reset = True
                 raise simulation_error(self._sims[failed[0]], f" in env {failed[0]}")
-        info: dict[str, Any] = dict(zip(INFO_KEYS, out[:6], strict=True))
+        info: dict[str, Any] = dict(zip(INFO_KEYS, out[:-1], strict=True))
         info.update(self._masks)
-        return obs, out[6], terminated, truncated, info
+        return obs, out[-1], terminated, truncated, info
 
     def _record_traces(self, info: dict[str, Any]) -> None:
         for i, trace in enumerate(self._traces):

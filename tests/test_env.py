@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 import pam_gym.registration
 from pam_gym import kernel
 from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
-from pam_gym.env import INFO_KEYS, PAMTrackEnv
+from pam_gym.env import PAMTrackEnv
 from pam_gym.errors import SimulationError
+from pam_gym.kernel import INFO_KEYS
 from pam_gym.observation import OBS_SCALES, reward
 from pam_gym.params import preset
 from pam_gym.references import hold, make_reference, sine
@@ -428,3 +429,30 @@ def test_any_action_sequence_keeps_pressure_between_atmosphere_and_supply(
         if terminated or truncated:
             break
     assert p.Patm <= info["pressure"] <= p.Ps
+
+
+# --- the kernel's layout: sim slots, info fields, status bits ------------------------
+def test_info_keys_are_the_documented_ones_and_read_report_follows_info_slots():
+    assert INFO_KEYS == ("t", "x", "x_dot", "pressure", "x_ref", "voltage")  # the manual
+    sim = np.arange(kernel.N_SIM, dtype=np.float64) * 1.5 + 0.25
+    reward_value, info = kernel.read_report(sim)
+    assert tuple(info) == INFO_KEYS
+    assert info == {key: sim[slot] for key, slot in kernel.INFO_SLOTS.items()}
+    assert reward_value == sim[kernel.REWARD]
+    assert kernel.REPORT_SLOTS == (*kernel.INFO_SLOTS.values(), kernel.REWARD)
+
+
+def test_the_sim_slots_are_distinct_and_the_state_of_advance_is_contiguous():
+    names = ("TIME X V P U_SPOOL X_REF VOLTAGE REWARD DT H N_SUB SPOOL_HALF POS_STD POS_Q "
+             "PR_STD PR_Q W_U W_DU N_STEPS STEP NOISE_I X_MEAS_PREV ACTION_PREV PRE_X PRE_V "
+             "PRE_P PRE_U RATE").split()
+    slots = [getattr(kernel, name) for name in names]
+    assert sorted(slots) == list(range(kernel.N_SIM))
+    assert [kernel.X, kernel.V, kernel.P, kernel.U_SPOOL] == list(range(kernel.X, kernel.X + 4))
+
+
+def test_status_bits_are_distinct_and_needs_handling_is_every_bit_but_the_end():
+    bits = [kernel.TERMINATED, kernel.TRUNCATED, kernel.NOISE_EXHAUSTED, kernel.BAD_ACTION,
+            kernel.NONFINITE]
+    assert all(b > 0 and b & (b - 1) == 0 for b in bits) and len(set(bits)) == len(bits)
+    assert kernel.NEEDS_HANDLING == sum(bits) - kernel.TERMINATED - kernel.TRUNCATED

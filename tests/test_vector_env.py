@@ -12,8 +12,9 @@ from gymnasium.vector import AutoresetMode
 
 import pam_gym.registration
 from pam_gym import kernel
-from pam_gym.env import INFO_KEYS, PAMTrackEnv
+from pam_gym.env import PAMTrackEnv
 from pam_gym.errors import SimulationError
+from pam_gym.kernel import INFO_KEYS
 from pam_gym.references import hold
 from pam_gym.vector_env import PAMTrackVectorEnv
 

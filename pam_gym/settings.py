@@ -1,0 +1,155 @@
+"""The validated settings of a ``PAM-Track-v0`` env, shared by the scalar and vector env.
+
+Both envs take the same constructor arguments (documented in
+:class:`pam_gym.env.PAMTrackEnv`) and the same reset options. :func:`resolve_settings`
+turns the arguments into one frozen :class:`TrackSettings`,
+:func:`resolve_reference_spec` checks a reference (constructor argument or reset option)
+and :func:`check_reset_options` the reset options, each raising ``ValueError`` that
+names the bad value, the constraint and the fix, so that a bad argument is refused
+when the env is made, never on a later step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pam_gym.dynamics import substeps_for
+from pam_gym.kernel import X_MAX_M, X_MIN_M
+from pam_gym.lab import LabConfig, resolve_fidelity
+from pam_gym.observation import DEFAULT_REWARD_WEIGHTS
+from pam_gym.params import PAMParams, resolve_params
+from pam_gym.randomization import DomainRandomization, resolve_randomization
+from pam_gym.references import REFERENCE_IDS, Reference, make_reference
+
+__all__ = [
+    "MAX_CONTROL_HZ",
+    "TrackSettings",
+    "check_reset_options",
+    "resolve_reference_spec",
+    "resolve_settings",
+]
+
+#: Highest control rate accepted, Hz (the paper's loop runs at 1 kHz).
+MAX_CONTROL_HZ = 10_000.0
+
+
+@dataclass(frozen=True)
+class TrackSettings:
+    """The validated constructor arguments of a ``PAM-Track-v0`` env (scalar or vector).
+
+    :param params: nominal plant. :param lab: nominal lab elements.
+    :param control_hz: control rate, Hz. :param reward_weights: (w_u, w_du).
+    :param random_duration_s: length of random references, s.
+    :param randomization: per-episode domain randomisation, or None.
+    """
+
+    params: PAMParams
+    lab: LabConfig
+    control_hz: float
+    reward_weights: tuple[float, float]
+    random_duration_s: float
+    randomization: DomainRandomization | None
+
+
+def _finite_number(name: str, value: Any, hint: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} = {value!r} must be a number; {hint}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} = {value} must be finite; {hint}")
+    return value
+
+
+def resolve_settings(
+    fidelity: str | LabConfig,
+    params: PAMParams | str | Mapping[str, float] | None,
+    control_hz: float,
+    randomize: bool | DomainRandomization,
+    reward_weights: tuple[float, float],
+    random_duration_s: float,
+) -> TrackSettings:
+    """Validate the env's constructor arguments (see :class:`pam_gym.env.PAMTrackEnv`).
+
+    :raises ValueError: naming the bad value, the constraint and the fix.
+    """
+    plant = resolve_params(params)
+    lab = resolve_fidelity(fidelity)
+    hz = _finite_number("control_hz", control_hz, "pass the control rate in Hz, e.g. 1000.0")
+    if not 0.0 < hz <= MAX_CONTROL_HZ:
+        raise ValueError(
+            f"control_hz = {hz:g} must lie in (0, {MAX_CONTROL_HZ:g}] Hz; the paper's rig "
+            "runs at 1000.0"
+        )
+    substeps_for(1.0 / hz, plant.as_array())  # refuses a plant no sub-step count can hold
+    try:
+        w_u, w_du = reward_weights
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"reward_weights = {reward_weights!r} must be a pair (w_u, w_du), e.g. "
+            f"{DEFAULT_REWARD_WEIGHTS}"
+        ) from None
+    weights = []
+    for name, w in (("w_u", w_u), ("w_du", w_du)):
+        w = _finite_number(f"reward weight {name}", w, "pass a number >= 0")
+        if w < 0.0:
+            raise ValueError(f"reward weight {name} = {w:g} must be >= 0 (it is a penalty)")
+        weights.append(w)
+    duration = _finite_number(
+        "random_duration_s", random_duration_s, "pass the random references' length in s"
+    )
+    if round(duration * hz) < 1:
+        raise ValueError(
+            f"random_duration_s = {duration:g} s is shorter than one control period at "
+            f"{hz:g} Hz; pass at least {1.0 / hz:g} s (default 10.0)"
+        )
+    return TrackSettings(plant, lab, hz, (weights[0], weights[1]), duration,
+                         resolve_randomization(randomize, plant))
+
+
+def resolve_reference_spec(reference: Any, control_hz: float) -> str | Reference:
+    """``"random"`` stays a string; a paper id or a Reference becomes a checked Reference.
+
+    :param reference: an id of ``REFERENCE_IDS`` or a :class:`Reference`.
+    :param control_hz: control rate, Hz (the reference must last at least one period).
+    :raises ValueError: unknown id, wrong type, too short, or starting outside the
+        physical range [X_MIN_M, X_MAX_M].
+    """
+    if isinstance(reference, str) and reference == "random":
+        return "random"
+    try:
+        ref = make_reference(reference)
+    except TypeError as err:
+        raise ValueError(str(err)) from None
+    if round(ref.duration_s * control_hz) < 1:
+        raise ValueError(
+            f"reference {ref.name!r} lasts {ref.duration_s:g} s, shorter than one control "
+            f"period at {control_hz:g} Hz; make it longer or raise control_hz"
+        )
+    x0 = ref(0.0)[0]
+    if not X_MIN_M <= x0 <= X_MAX_M:
+        raise ValueError(
+            f"reference {ref.name!r} starts at x_D(0) = {x0 * 1e3:.4g} mm, outside the "
+            f"physical range [{X_MIN_M * 1e3:g}, {X_MAX_M * 1e3:g}] mm; start it inside"
+        )
+    return ref
+
+
+def check_reset_options(options: Mapping[str, Any] | None) -> Any:
+    """The ``reference`` reset option, or None; any other key is refused.
+
+    :raises ValueError: unknown option keys.
+    """
+    if not options:
+        return None
+    unknown = sorted(set(options) - {"reference"})
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {', '.join(map(repr, unknown))}; the only option is "
+            "'reference' (an id of " + ", ".join(REFERENCE_IDS) + " or a Reference)"
+        )
+    return options.get("reference")
