@@ -2,7 +2,7 @@
 # and `python -m rl_zoo3.train --algo ppo --env PAM-Track-v0 --gym-packages pam_gym
 # --conf-file baselines/hyperparams/ppo.yml`).
 #
-# What was chosen and why (shared by ppo/sac/td3, see baselines/README_SECTION.md):
+# What was chosen and why (shared by ppo/sac/td3, see docs/rl.md):
 # - control_hz 100: the agent acts every 10 ms. gamma = 0.99 then looks ~1 s ahead, the
 #   time scale of the pressure dynamics (10-90 % fill 0.25 s, vent 0.44 s); at the rig's
 #   1 kHz the same gamma would see only 0.1 s. At evaluation (1 kHz) the policy controller
