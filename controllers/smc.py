@@ -105,6 +105,7 @@ from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
 from pam_gym.observation import Measurement
 from pam_gym.params import PAMParams, resolve_params
+from pam_gym.references import PAPER_OFFSET_M
 from pam_gym.valve import psi, spool_decay
 
 __all__ = ["SMC", "SMCGains", "ModelObserver", "third_order_model", "G_FLOOR"]
@@ -164,7 +165,7 @@ class ModelObserver:
     contraction and absolute pressure, then, once the command is known, predict one period
     with :func:`_predict` (the plant's own derivative on the NOMINAL parameters and the
     nominal spool lag). ``L`` (4 x 2) is the steady-state Kalman gain of the predictor
-    linearised at mid-stroke (x = 15.88 mm, at rest, valve closed), for random-walk
+    linearised at X_LIN_M (mid-stroke, at rest, valve closed), for random-walk
     process noise ``q_velocity_m_s`` on v, ``q_pressure_pa`` on P and ``q_force_n`` on d
     per sample, and measurement noise ``position_std_m`` and ``pressure_std_pa``.
 
@@ -174,7 +175,7 @@ class ModelObserver:
     :param valve_bandwidth_hz: nominal spool bandwidth, Hz (``math.inf``: no lag).
     """
 
-    X_LIN_M = 15.88e-3  #: linearisation point, m (the paper's offset, mid-stroke)
+    X_LIN_M = PAPER_OFFSET_M  #: linearisation point, m (the paper's offset, mid-stroke)
 
     def __init__(self, p: np.ndarray, dt_s: float, q_velocity_m_s: float,
                  q_pressure_pa: float, q_force_n: float, position_std_m: float,

@@ -25,7 +25,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pam_gym.references import PAPER_REFERENCE_IDS
+from pam_gym.references import (
+    PAPER_HIGH_M,
+    PAPER_OFFSET_M,
+    PAPER_REFERENCE_IDS,
+    PAPER_STEP_TIME_S,
+)
 
 __all__ = ["EXPERIMENTS", "EXPERIMENT_IDS", "Experiment", "get_experiment"]
 
@@ -84,9 +89,6 @@ class Experiment:
         return 0.0 if self.max_error_from_s is None else self.max_error_from_s
 
 
-_OFFSET_M = 15.88e-3
-_HIGH_M = 28.58e-3
-
 EXPERIMENTS: dict[str, Experiment] = {
     e.id: e
     for e in (
@@ -110,9 +112,9 @@ EXPERIMENTS: dict[str, Experiment] = {
             6.0,
             None,
             ss_windows_s=((5.0, 5.5),),
-            step_time_s=0.5,
-            step_from_m=_OFFSET_M,
-            step_target_m=_HIGH_M,
+            step_time_s=PAPER_STEP_TIME_S,
+            step_from_m=PAPER_OFFSET_M,
+            step_target_m=PAPER_HIGH_M,
         ),
     )
 }

@@ -35,7 +35,12 @@ __all__ = [
     "MAX_REF_ACCEL_M_S2",
     "MAX_REF_SPEED_M_S",
     "MAX_STEP_M",
+    "PAPER_AMPLITUDE_M",
+    "PAPER_HIGH_M",
+    "PAPER_LOW_M",
+    "PAPER_OFFSET_M",
     "PAPER_REFERENCE_IDS",
+    "PAPER_STEP_TIME_S",
     "REFERENCE_IDS",
     "WORKSPACE_MAX_M",
     "WORKSPACE_MIN_M",
@@ -66,12 +71,19 @@ MAX_STEP_M = 20e-3
 PAPER_REFERENCE_IDS: tuple[str, ...] = ("sine_0.5hz", "sine_1hz", "poly7", "poly7_rest", "step")
 REFERENCE_IDS: tuple[str, ...] = PAPER_REFERENCE_IDS + ("random",)
 
+# The paper's levels (inches on its rig: 5/8, 1/2, 1/8 and 9/8 in), m, and its step time.
+PAPER_OFFSET_M = 15.88e-3
+"""Offset of the paper's sines and level before its step, m."""
+PAPER_AMPLITUDE_M = 12.7e-3
+"""Amplitude of the paper's sines, m."""
+PAPER_LOW_M = 3.18e-3
+"""Low setpoint of the paper's 7th-order moves (offset - amplitude), m."""
+PAPER_HIGH_M = 28.58e-3
+"""High setpoint of the 7th-order moves (offset + amplitude) and the step's target, m."""
+PAPER_STEP_TIME_S = 0.5
+"""Time of the paper's step from PAPER_OFFSET_M to PAPER_HIGH_M, s."""
+
 _N_COEFS = 8
-# Paper levels, MODEL.md section 5: offset 15.88 mm, amplitude 12.7 mm.
-_OFFSET_M = 15.88e-3
-_AMPLITUDE_M = 12.7e-3
-_LOW_M = 3.18e-3
-_HIGH_M = 28.58e-3
 # Peaks of the 7th-order transition s(u): max s' = 35/16 (u = 1/2), max |s''| = 84 sqrt5/25.
 _S7_PEAK_SPEED = 35.0 / 16.0
 _S7_PEAK_ACCEL = 84.0 * math.sqrt(5.0) / 25.0
@@ -454,13 +466,16 @@ def smooth_spline(
 
 # --- the five paper experiments (MODEL.md section 5, Table 4) --------------------------
 _PAPER_BUILDERS: dict[str, Callable[[], Reference]] = {
-    "sine_0.5hz": lambda: sine(_OFFSET_M, _AMPLITUDE_M, 0.5, 10.0, name="sine_0.5hz"),
-    "sine_1hz": lambda: sine(_OFFSET_M, _AMPLITUDE_M, 1.0, 6.0, name="sine_1hz"),
+    "sine_0.5hz": lambda: sine(PAPER_OFFSET_M, PAPER_AMPLITUDE_M, 0.5, 10.0, name="sine_0.5hz"),
+    "sine_1hz": lambda: sine(PAPER_OFFSET_M, PAPER_AMPLITUDE_M, 1.0, 6.0, name="sine_1hz"),
     "poly7": lambda: poly7_moves(
-        [_LOW_M, _HIGH_M, _LOW_M, _HIGH_M, _LOW_M], 2.5, 0.0, 0.5, name="poly7"
+        [PAPER_LOW_M, PAPER_HIGH_M, PAPER_LOW_M, PAPER_HIGH_M, PAPER_LOW_M], 2.5, 0.0, 0.5,
+        name="poly7",
     ),
-    "poly7_rest": lambda: poly7_moves([_LOW_M, _HIGH_M, _LOW_M], 2.5, 10.0, 0.5, "poly7_rest"),
-    "step": lambda: step(_OFFSET_M, _HIGH_M, 0.5, 6.0, name="step"),
+    "poly7_rest": lambda: poly7_moves(
+        [PAPER_LOW_M, PAPER_HIGH_M, PAPER_LOW_M], 2.5, 10.0, 0.5, "poly7_rest"
+    ),
+    "step": lambda: step(PAPER_OFFSET_M, PAPER_HIGH_M, PAPER_STEP_TIME_S, 6.0, name="step"),
 }
 
 

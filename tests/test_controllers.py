@@ -20,7 +20,7 @@ from pam_gym.dynamics import derivative, equilibrium_pressure
 from pam_gym.muscle import acceleration
 from pam_gym.observation import OBS_BOUNDS, OBS_SIZE, decode, fill_observation
 from pam_gym.params import preset
-from pam_gym.references import step
+from pam_gym.references import PAPER_OFFSET_M, step
 
 DT = 1e-3
 OBS_SPACE = gym.spaces.Box(-OBS_BOUNDS, OBS_BOUNDS, dtype=np.float32)
@@ -272,7 +272,7 @@ def _jerk_along_flow(x, v, pressure, u, p, h=1e-7):
     return (up - down) / (2 * h), dv
 
 
-@pytest.mark.parametrize(("x", "v", "pg"), [(15.88e-3, 0.03, 90e3), (5e-3, -0.05, 30e3)])
+@pytest.mark.parametrize(("x", "v", "pg"), [(PAPER_OFFSET_M, 0.03, 90e3), (5e-3, -0.05, 30e3)])
 def test_smc_f_and_g_match_the_derivative_of_eq_16(x: float, v: float, pg: float) -> None:
     p = preset().as_array()
     pressure = P_ATM + pg
@@ -287,7 +287,7 @@ def test_smc_f_and_g_match_the_derivative_of_eq_16(x: float, v: float, pg: float
 
 def test_smc_input_gain_at_mid_stroke_is_model_md_g0() -> None:
     p = preset().as_array()
-    x = 15.88e-3
+    x = PAPER_OFFSET_M
     _, g_fill, _ = third_order_model(x, 0.0, 0.0, equilibrium_pressure(x, p), p)
     assert g_fill == pytest.approx(4314.0, rel=2e-3)  # MODEL.md section 2
 
@@ -295,7 +295,7 @@ def test_smc_input_gain_at_mid_stroke_is_model_md_g0() -> None:
 def test_smc_observer_error_dynamics_are_stable_and_start_at_rest() -> None:
     p = preset().as_array()
     obs = ModelObserver(p, DT, 1e-4, 5.0, 0.05, 4.5e-6, 300.0, 109.0)
-    x = 15.88e-3
+    x = PAPER_OFFSET_M
     pressure = equilibrium_pressure(x, p)
     xe, ve, ae, d = obs.correct(x, pressure)
     assert (xe, ve) == (x, 0.0) and ae == pytest.approx(0.0, abs=1e-9)

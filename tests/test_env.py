@@ -20,7 +20,7 @@ from pam_gym.errors import SimulationError
 from pam_gym.kernel import INFO_KEYS
 from pam_gym.observation import OBS_SCALES, reward
 from pam_gym.params import preset
-from pam_gym.references import hold, make_reference, sine
+from pam_gym.references import PAPER_OFFSET_M, hold, make_reference, sine
 
 pam_gym.registration.register_envs()
 
@@ -121,7 +121,7 @@ def test_reset_option_switches_the_reference_and_keeps_it_for_later_resets():
     assert env.reference.name == "sine_1hz"
     _, info = env.reset(options={"reference": "step"})
     assert env.reference.name == "step"
-    assert info["x_ref"] == pytest.approx(15.88e-3)
+    assert info["x_ref"] == pytest.approx(PAPER_OFFSET_M)
     env.reset()
     assert env.reference.name == "step"
     custom = hold(20e-3, 0.1, name="custom")

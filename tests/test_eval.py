@@ -15,6 +15,7 @@ from pam_gym.eval.runner import Trace
 from pam_gym.eval.suite import COLUMNS, run_suite, score, summarize
 from pam_gym.observation import decode
 from pam_gym.params import preset
+from pam_gym.references import PAPER_HIGH_M, PAPER_OFFSET_M
 
 
 class HoldController:
@@ -50,7 +51,8 @@ def test_run_episode_records_the_true_state_at_every_sample() -> None:
     assert tr.t[0] == 0.0 and tr.t[-1] == pytest.approx(6.0)
     assert np.allclose(np.diff(tr.t), 1e-3)
     assert tr.voltage[0] == 0.0 and tr.x_dot[0] == 0.0
-    assert tr.x_ref[0] == pytest.approx(15.88e-3) and tr.x_ref[-1] == pytest.approx(28.58e-3)
+    assert tr.x_ref[0] == pytest.approx(PAPER_OFFSET_M)
+    assert tr.x_ref[-1] == pytest.approx(PAPER_HIGH_M)
     # ideal fidelity: the controller saw the true position (float32 observation)
     assert np.allclose(tr.x_meas, tr.x, atol=1e-8)
     assert np.array_equal(tr.error, tr.x - tr.x_ref)
@@ -136,10 +138,10 @@ def test_bad_arguments_fail_before_anything_runs() -> None:
 
 def _synthetic_step_trace(overshoot_m: float) -> Trace:
     t = np.arange(6001) * 1e-3
-    x_ref = np.where(t >= 0.5, 28.58e-3, 15.88e-3)
+    x_ref = np.where(t >= 0.5, PAPER_HIGH_M, PAPER_OFFSET_M)
     x = x_ref.copy()
-    x[(t >= 0.5) & (t < 0.7)] = 15.88e-3  # lags 0.2 s
-    x[700] = 28.58e-3 + overshoot_m
+    x[(t >= 0.5) & (t < 0.7)] = PAPER_OFFSET_M  # lags 0.2 s
+    x[700] = PAPER_HIGH_M + overshoot_m
     u = np.zeros_like(t)
     u[1:] = np.where(np.arange(6000) % 2 == 0, 1.0, -1.0)  # chatter at 1 kHz
     return Trace("synthetic", "step", 0, 1e-3, t, x, x_ref, x, u, np.full_like(t, 2e5),
@@ -152,7 +154,8 @@ def test_score_of_a_synthetic_step() -> None:
     assert s["ss_error_mm"] == 0.0
     assert s["overshoot_mm"] == pytest.approx(0.3)
     assert s["settling_time_s"] == pytest.approx(0.701 - 0.5)
-    assert s["rmse_mm"] == pytest.approx(12.7 * math.sqrt(200 / 6001), rel=1e-3)
+    step_mm = (PAPER_HIGH_M - PAPER_OFFSET_M) * 1e3  # 12.7 mm lag for 0.2 s
+    assert s["rmse_mm"] == pytest.approx(step_mm * math.sqrt(200 / 6001), rel=1e-3)
     assert s["mean_abs_voltage_v"] == 1.0
     assert s["valve_reversals_per_s"] == pytest.approx(5999 / 6.0)
     assert s["air_used_g"] > 0.0

@@ -19,6 +19,7 @@ from pam_gym.dynamics import (
 )
 from pam_gym.muscle import acceleration, force, force_area, volume
 from pam_gym.params import _workspace_max, preset
+from pam_gym.references import PAPER_HIGH_M, PAPER_LOW_M, PAPER_OFFSET_M
 from pam_gym.valve import R_LINEAR, mass_flow, psi, spool_decay
 
 MM = 1e-3
@@ -106,23 +107,23 @@ def test_force_at_rest_length_and_340_kpa_gauge_is_838_n() -> None:
     assert force(0.0, P.Patm + 340 * KPA, PA) == pytest.approx(838.0, rel=2e-3)
 
 
-def _assert_holding_needs(x_mm: float, gauge_kpa: float) -> None:
-    held = equilibrium_pressure(x_mm * MM, PA)
+def _assert_holding_needs(x_m: float, gauge_kpa: float) -> None:
+    held = equilibrium_pressure(x_m, PA)
     assert (held - P.Patm) / KPA == pytest.approx(gauge_kpa, rel=5e-3)
     # ... and that pressure really cancels the spring (eq 4 at rest).
-    assert force(x_mm * MM, held, PA) == pytest.approx(P.k * x_mm * MM, rel=1e-12)
+    assert force(x_m, held, PA) == pytest.approx(P.k * x_m, rel=1e-12)
 
 
 def test_holding_3_18_mm_needs_12_9_kpa() -> None:
-    _assert_holding_needs(3.18, 12.9)
+    _assert_holding_needs(PAPER_LOW_M, 12.9)
 
 
 def test_holding_15_88_mm_needs_82_0_kpa() -> None:
-    _assert_holding_needs(15.88, 82.0)
+    _assert_holding_needs(PAPER_OFFSET_M, 82.0)
 
 
 def test_holding_28_58_mm_needs_197_5_kpa() -> None:
-    _assert_holding_needs(28.58, 197.5)
+    _assert_holding_needs(PAPER_HIGH_M, 197.5)
 
 
 def test_workspace_at_supply_pressure_is_0_to_37_8_mm() -> None:
@@ -212,7 +213,7 @@ def test_fill_flow_is_positive_and_vent_flow_is_negative() -> None:
 
 # --- linearisation and RK4 step stability --------------------------------------------------
 def test_linearisation_at_15_88_mm_has_eigenvalues_minus_3173_minus_13_3_and_0() -> None:
-    fast, slow, zero = _eigs_at_rest(15.88 * MM)
+    fast, slow, zero = _eigs_at_rest(PAPER_OFFSET_M)
     assert fast == pytest.approx(-3173.0, rel=2e-3)
     assert slow == pytest.approx(-13.3, rel=5e-3)
     assert abs(zero) < 1e-6  # valve closed: the air mass is conserved
@@ -256,9 +257,9 @@ def test_rk4_step_just_beyond_the_limit_grows_and_just_within_decays(
     assert bool(abs(vs[-1]) < 0.1 * abs(kick[1])) != grows
 
 
-@pytest.mark.parametrize("x_mm", [15.88, 37.8])
-def test_rk4_with_one_1_ms_step_diverges_and_two_substeps_are_stable(x_mm: float) -> None:
-    x = min(x_mm * MM, X_MAX)
+@pytest.mark.parametrize("x_m", [PAPER_OFFSET_M, 37.8 * MM])
+def test_rk4_with_one_1_ms_step_diverges_and_two_substeps_are_stable(x_m: float) -> None:
+    x = min(x_m, X_MAX)
     kick = 1e-4  # m/s
 
     def kicked() -> np.ndarray:
@@ -300,7 +301,7 @@ def test_full_vent_from_supply_equilibrium_falls_90_10_in_0_439_s() -> None:
 
 
 def test_nominal_input_gain_at_mid_stroke_is_4314() -> None:
-    x = 15.88 * MM  # the experiments' offset
+    x = PAPER_OFFSET_M  # the experiments' offset
     pressure = equilibrium_pressure(x, PA)
     g0 = force_area(x, PA) * P.R * P.T * psi(P.Ps, pressure, PA) * P.Kav / (P.M * volume(x, PA))
     assert g0 == pytest.approx(4314.0, rel=2e-3)
@@ -345,7 +346,7 @@ def test_spool_lag_follows_analytic_first_order_response(u0: float, u_cmd: float
     tau = 1.0 / (2.0 * math.pi * bandwidth_hz)
     spool_half = spool_decay(H_SUB / 2.0, bandwidth_hz)
     assert spool_half == pytest.approx(math.exp(-H_SUB / (2.0 * tau)), rel=1e-12)
-    x = 15.88 * MM
+    x = PAPER_OFFSET_M
     state = np.array([x, 0.0, equilibrium_pressure(x, PA), u0])
     for k in range(1, 21):
         assert advance(state, u_cmd, H_SUB, N_SUB, spool_half, PA)
@@ -355,7 +356,7 @@ def test_spool_lag_follows_analytic_first_order_response(u0: float, u_cmd: float
 
 def test_no_spool_lag_applies_the_command_at_once() -> None:
     assert spool_decay(1e-3, math.inf) == 0.0
-    x = 15.88 * MM
+    x = PAPER_OFFSET_M
     state = np.array([x, 0.0, equilibrium_pressure(x, PA), -2.0])
     assert advance(state, 1.0, H_SUB, N_SUB, 0.0, PA)
     assert state[3] == 1.0

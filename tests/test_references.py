@@ -11,7 +11,12 @@ from pam_gym.references import (
     MAX_REF_ACCEL_M_S2,
     MAX_REF_SPEED_M_S,
     MAX_STEP_M,
+    PAPER_AMPLITUDE_M,
+    PAPER_HIGH_M,
+    PAPER_LOW_M,
+    PAPER_OFFSET_M,
     PAPER_REFERENCE_IDS,
+    PAPER_STEP_TIME_S,
     REFERENCE_IDS,
     WORKSPACE_MAX_M,
     WORKSPACE_MIN_M,
@@ -31,6 +36,14 @@ def _random_refs(n: int, seed0: int = 0) -> list[Reference]:
     return [random_reference(np.random.default_rng(seed0 + s)) for s in range(n)]
 
 
+def test_the_paper_levels_are_the_printed_ones() -> None:
+    # offset 15.88 mm, amplitude 12.7 mm, moves between 3.18 and 28.58 mm, step at 0.5 s
+    assert (PAPER_OFFSET_M, PAPER_AMPLITUDE_M) == (15.88e-3, 12.7e-3)
+    assert (PAPER_LOW_M, PAPER_HIGH_M, PAPER_STEP_TIME_S) == (3.18e-3, 28.58e-3, 0.5)
+    assert PAPER_LOW_M == pytest.approx(PAPER_OFFSET_M - PAPER_AMPLITUDE_M, abs=1e-9)
+    assert PAPER_HIGH_M == pytest.approx(PAPER_OFFSET_M + PAPER_AMPLITUDE_M, abs=1e-9)
+
+
 def test_reference_ids_are_the_five_paper_experiments_plus_random() -> None:
     assert PAPER_REFERENCE_IDS == ("sine_0.5hz", "sine_1hz", "poly7", "poly7_rest", "step")
     assert REFERENCE_IDS == PAPER_REFERENCE_IDS + ("random",)
@@ -42,10 +55,10 @@ def test_sine_0_5hz_matches_formula_and_derivatives(ref_id: str, freq_hz: float)
     w = 2 * math.pi * freq_hz
     for t in [0.0, 0.13, 0.5, 1.7, 3.33, ref.duration_s]:
         expected = (
-            15.88 * MM + 12.7 * MM * math.sin(w * t),
-            12.7 * MM * w * math.cos(w * t),
-            -12.7 * MM * w**2 * math.sin(w * t),
-            -12.7 * MM * w**3 * math.cos(w * t),
+            PAPER_OFFSET_M + PAPER_AMPLITUDE_M * math.sin(w * t),
+            PAPER_AMPLITUDE_M * w * math.cos(w * t),
+            -PAPER_AMPLITUDE_M * w**2 * math.sin(w * t),
+            -PAPER_AMPLITUDE_M * w**3 * math.cos(w * t),
         )
         np.testing.assert_allclose(ref(t), expected, rtol=1e-12, atol=1e-15)
 
@@ -73,13 +86,13 @@ def test_random_reference_derivatives_match_finite_differences() -> None:
 
 def test_poly7_transition_has_zero_velocity_acceleration_jerk_at_ends() -> None:
     T = 2.5
-    c = poly7_transition_coefs(3.18 * MM, 28.58 * MM, T)
+    c = poly7_transition_coefs(PAPER_LOW_M, PAPER_HIGH_M, T)
     ref = Reference("one", [0.0, T], c[None, :], np.zeros((0, 3)))
-    np.testing.assert_allclose(ref(0.0), (3.18 * MM, 0, 0, 0), atol=1e-15)
-    np.testing.assert_allclose(ref(T), (28.58 * MM, 0, 0, 0), atol=1e-14)
+    np.testing.assert_allclose(ref(0.0), (PAPER_LOW_M, 0, 0, 0), atol=1e-15)
+    np.testing.assert_allclose(ref(T), (PAPER_HIGH_M, 0, 0, 0), atol=1e-14)
     u = 0.3
     s = 35 * u**4 - 84 * u**5 + 70 * u**6 - 20 * u**7
-    assert ref(u * T)[0] == pytest.approx(3.18 * MM + 25.4 * MM * s, rel=1e-12)
+    assert ref(u * T)[0] == pytest.approx(PAPER_LOW_M + 25.4 * MM * s, rel=1e-12)
     assert ref(T / 2)[1] == pytest.approx(35 / 16 * 25.4 * MM / T, rel=1e-12)
 
 
@@ -92,18 +105,19 @@ def test_paper_experiment_lengths() -> None:
 def test_paper_experiment_key_values() -> None:
     poly7 = make_reference("poly7")
     np.testing.assert_allclose(poly7.breaks, [0.0, 0.5, 3.0, 5.5, 8.0, 10.5])
-    for t, x_mm in [(0.0, 3.18), (0.5, 3.18), (3.0, 28.58), (5.5, 3.18), (8.0, 28.58)]:
-        assert poly7(t)[0] == pytest.approx(x_mm * MM, abs=1e-15)
-    assert poly7(10.5)[0] == pytest.approx(3.18 * MM, abs=1e-14)
+    low, high = PAPER_LOW_M, PAPER_HIGH_M
+    for t, x in [(0.0, low), (0.5, low), (3.0, high), (5.5, low), (8.0, high)]:
+        assert poly7(t)[0] == pytest.approx(x, abs=1e-15)
+    assert poly7(10.5)[0] == pytest.approx(low, abs=1e-14)
     rest = make_reference("poly7_rest")
     np.testing.assert_allclose(rest.breaks, [0.0, 0.5, 3.0, 13.0, 15.5, 25.5])
-    assert rest(12.0)[0] == pytest.approx(28.58 * MM, abs=1e-15)
-    assert rest(13.0)[0] == pytest.approx(28.58 * MM, abs=1e-15)
-    assert rest(25.5)[0] == pytest.approx(3.18 * MM, abs=1e-15)
+    assert rest(12.0)[0] == pytest.approx(high, abs=1e-15)
+    assert rest(13.0)[0] == pytest.approx(high, abs=1e-15)
+    assert rest(25.5)[0] == pytest.approx(low, abs=1e-15)
     step = make_reference("step")
-    assert step(0.4999)[0] == pytest.approx(15.88 * MM)
-    assert step(0.5001)[0] == pytest.approx(28.58 * MM)
-    assert step(5.2) == pytest.approx((28.58 * MM, 0.0, 0.0, 0.0))
+    assert step(0.4999)[0] == pytest.approx(PAPER_OFFSET_M)
+    assert step(0.5001)[0] == pytest.approx(high)
+    assert step(5.2) == pytest.approx((high, 0.0, 0.0, 0.0))
 
 
 def test_kernel_is_right_continuous_at_breaks() -> None:
@@ -111,7 +125,7 @@ def test_kernel_is_right_continuous_at_breaks() -> None:
     assert evaluate_reference(step.breaks, step.coefs, step.sines, 0.5) == (2.0, 0.0, 0.0, 0.0)
     assert step(np.nextafter(0.5, 0.0))[0] == 1.0
     assert step(-1.0)[0] == 1.0 and step(7.0)[0] == 2.0
-    assert make_reference("step")(0.5)[0] == pytest.approx(28.58 * MM, abs=1e-15)
+    assert make_reference("step")(0.5)[0] == pytest.approx(PAPER_HIGH_M, abs=1e-15)
 
 
 def test_poly7_moves_omits_zero_length_segments() -> None:
