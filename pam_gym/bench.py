@@ -17,10 +17,12 @@ import argparse
 import statistics
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
+
+from pam_gym.registration import ENV_ID  # importing pam_gym registers it
 
 __all__ = ["time_single", "time_vector", "main"]
 
@@ -76,10 +78,6 @@ def _mid_action(space: gym.Space) -> np.ndarray | int:
     return (0.1 * np.ones(space.shape)).astype(space.dtype)
 
 
-def _median_of(rounds: int, fn: Callable[[], float]) -> float:
-    return statistics.median(fn() for _ in range(rounds))
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print the figures (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="pam-bench", description=__doc__.split("\n")[0])
@@ -93,24 +91,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"pam-bench: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
 
-    import pam_gym  # noqa: F401  (registers PAM-Track-v0)
+    dt = gym.make(ENV_ID).unwrapped.dt  # control period of the default env, s
 
     pam, cart = [], []
     for _ in range(args.rounds):
-        pam.append(time_single("PAM-Track-v0", args.steps))
+        pam.append(time_single(ENV_ID, args.steps))
         cart.append(time_single("CartPole-v1", args.steps))
     pam_s, cart_s = statistics.median(pam), statistics.median(cart)
-    dt = 1e-3  # default control period of PAM-Track-v0
-    print(f"single env step   PAM-Track-v0 {pam_s * 1e6:8.2f} us   CartPole-v1 "
+    print(f"single env step   {ENV_ID} {pam_s * 1e6:8.2f} us   CartPole-v1 "
           f"{cart_s * 1e6:8.2f} us   ratio {pam_s / cart_s:5.2f} (target <= 1.0)")
     print(f"  real-time factor {dt / pam_s:10.0f} x")
 
     pam_v, cart_v = [], []
     for _ in range(args.rounds):
-        pam_v.append(time_vector("PAM-Track-v0", args.num_envs, args.vec_steps))
+        pam_v.append(time_vector(ENV_ID, args.num_envs, args.vec_steps))
         cart_v.append(time_vector("CartPole-v1", args.num_envs, args.vec_steps))
     pam_r, cart_r = statistics.median(pam_v), statistics.median(cart_v)
-    print(f"vector env x{args.num_envs}  PAM-Track-v0 {pam_r / 1e6:8.2f} M env-steps/s   "
+    print(f"vector env x{args.num_envs}  {ENV_ID} {pam_r / 1e6:8.2f} M env-steps/s   "
           f"CartPole-v1 {cart_r / 1e6:8.2f} M env-steps/s   ratio {pam_r / cart_r:5.2f} "
           "(target >= 0.5)")
     print(f"  real-time factor {pam_r * dt:10.0f} x (simulated s per wall s, all envs)")
