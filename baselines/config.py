@@ -46,6 +46,7 @@ __all__ = [
     "default_config_path",
     "load_config",
     "parse_config",
+    "policy_hz_of",
 ]
 
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
@@ -95,8 +96,20 @@ class TrainConfig:
 
     @property
     def policy_hz(self) -> float:
-        """The agent's control rate, Hz (``env_kwargs["control_hz"]``, default 1000)."""
-        return float(self.env_kwargs.get("control_hz", 1000.0))
+        """The agent's control rate, Hz (:func:`policy_hz_of` its ``env_kwargs``)."""
+        return policy_hz_of(self.env_kwargs)
+
+
+def policy_hz_of(env_kwargs: dict[str, Any]) -> float:
+    """The rate, Hz, of an env made with ``gym.make("PAM-Track-v0", **env_kwargs)``: its
+    ``control_hz``, else the env's own default (read from its signature, not copied)."""
+    if "control_hz" in env_kwargs:
+        return float(env_kwargs["control_hz"])
+    import inspect
+
+    from pam_gym.env import PAMTrackEnv
+
+    return float(inspect.signature(PAMTrackEnv).parameters["control_hz"].default)
 
 
 def default_config_path(algo: str) -> Path:

@@ -22,19 +22,20 @@ so the policy sees its training distribution. At ideal fidelity the rebuilt obse
 equal those of a ``policy_hz`` env to float32 precision (``tests/test_baselines.py``).
 The controller reads nothing but the observation passed to :meth:`act`.
 
-A model is found from ``model_path``: a run directory of ``pam-train`` (its
-``model.zip``), a shipped folder ``baselines/policies/<algo>/`` (the default), or one
-``.zip`` file (a checkpoint, ``best_model.zip``); the observation statistics
-(``vecnormalize.pkl`` and the checkpoint/best variants) and the agent's rate
-(``model_card.json``, else ``config.yml``) are looked up beside it and in its parent.
+A model is found from ``model_path`` by :func:`pam_gym.baselines.files.find_policy_files`:
+a pam-train run folder or one of its zips (final, best, periodic or interrupted
+checkpoint), a shipped folder ``baselines/policies/<algo>/`` (the default), an rl-zoo3
+run folder ``logs/<algo>/PAM-Track-v0_<n>/``, or a bare SB3 zip with ``policy_hz`` and
+``vecnormalize`` given. Everything is checked when the controller is built (the files,
+the algorithm in the zip, the statistics of a model trained with ``VecNormalize``), so a
+bad model fails before an episode runs. Building one needs the ``rl`` extra
+(:func:`pam_gym.extras.require_extra`).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import pickle
-import re
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +43,9 @@ import gymnasium as gym
 import numpy as np
 
 from pam_gym.baselines import POLICIES_DIR
-from pam_gym.baselines.config import ALGOS, parse_config
+from pam_gym.baselines.config import ALGOS
+from pam_gym.baselines.files import find_policy_files
+from pam_gym.extras import require_extra
 from pam_gym.observation import (
     OBS_BOUNDS,
     OBS_SCALES,
@@ -54,129 +57,47 @@ from pam_gym.observation import (
 
 __all__ = [
     "PolicyController",
-    "PolicyFiles",
-    "find_policy_files",
-    "make_policy",
     "make_ppo",
     "make_sac",
     "make_td3",
 ]
 
 
-class PolicyFiles:
-    """Where a model's pieces are.
-
-    :param model: the SB3 zip. :param vecnormalize: its observation statistics or None.
-    :param algo: ``ppo``, ``sac`` or ``td3`` (from the model card) or None if unknown.
-    :param policy_hz: the agent's control rate, Hz. :param card: the model card or {}.
-    """
-
-    def __init__(self, model: Path, vecnormalize: Path | None, algo: str | None,
-                 policy_hz: float, card: dict[str, Any]) -> None:
-        self.model = model
-        self.vecnormalize = vecnormalize
-        self.algo = algo
-        self.policy_hz = policy_hz
-        self.card = card
-
-    def __repr__(self) -> str:
-        return (f"PolicyFiles(model={str(self.model)!r}, vecnormalize="
-                f"{str(self.vecnormalize) if self.vecnormalize else None!r}, "
-                f"algo={self.algo!r}, policy_hz={self.policy_hz})")
-
-
-def _stats_for(zip_path: Path) -> Path:
-    """The VecNormalize file that belongs to a model zip (pam-train's naming)."""
-    name = zip_path.name
-    m = re.fullmatch(r"(.*)_(\d+)_steps\.zip", name)
-    if m:  # SB3 CheckpointCallback: model_1000_steps.zip -> model_vecnormalize_1000_steps.pkl
-        return zip_path.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
-    if name == "best_model.zip":
-        return zip_path.with_name("best_vecnormalize.pkl")
-    return zip_path.with_name("vecnormalize.pkl")
-
-
-def find_policy_files(model_path: str | Path, policy_hz: float | None = None) -> PolicyFiles:
-    """Locate model, statistics, algorithm and rate (see the module docs).
-
-    :param policy_hz: the rate to assume if neither a model card nor a config says it.
-
-    :raises FileNotFoundError: no model there (the message says what to pass).
-    :raises ValueError: the agent's rate cannot be found or is not positive.
-    """
-    path = Path(model_path).expanduser()
-    if path.is_dir():
-        zip_path = path / "model.zip"
-        if not zip_path.is_file():
-            ckpts = sorted((path / "checkpoints").glob("*.zip"))
-            hint = (f"; an unfinished run has checkpoints, e.g. {ckpts[-1]}" if ckpts
-                    else "; pass a pam-train run directory or a model .zip")
-            raise FileNotFoundError(f"no model.zip in {str(path)!r}{hint}")
-    elif path.is_file() and path.suffix == ".zip":
-        zip_path = path
-    elif path.with_suffix(".zip").is_file():
-        zip_path = path.with_suffix(".zip")
-    else:
-        raise FileNotFoundError(f"model_path {str(path)!r} is neither a pam-train run "
-                                "directory nor a model .zip file")
-    card: dict[str, Any] = {}
-    hz: float | None = None
-    normalize: dict[str, Any] | None = None
-    for folder in (zip_path.parent, zip_path.parent.parent):
-        if (folder / "model_card.json").is_file():
-            card = json.loads((folder / "model_card.json").read_text())
-            hz = card.get("policy_hz")
-            normalize = card.get("normalize")
-            break
-        if (folder / "config.yml").is_file():  # a run still training: its config
-            import yaml
-
-            doc = yaml.safe_load((folder / "config.yml").read_text()) or {}
-            cfg = parse_config("ppo", doc.get("PAM-Track-v0") or {}, str(folder / "config.yml"))
-            hz, normalize = cfg.policy_hz, cfg.normalize
-            break
-    hz = hz if hz is not None else policy_hz
-    if hz is None:
-        raise ValueError(f"cannot tell at which rate {str(zip_path)!r} was trained: no "
-                         "model_card.json or config.yml beside it or in its parent; pass "
-                         "policy_hz=...")
-    stats = _stats_for(zip_path)
-    if normalize is not None and normalize.get("norm_obs", True) and not stats.is_file():
-        raise FileNotFoundError(
-            f"{str(zip_path)!r} was trained on normalised observations but its statistics "
-            f"{str(stats)!r} are missing; copy them beside the model (a package install "
-            "must include *.pkl)")
-    algo = str(card.get("algorithm", "")).lower() or None
-    return PolicyFiles(zip_path, stats if stats.is_file() else None, algo, float(hz), card)
-
-
 class PolicyController:
     """A trained SB3 policy following :class:`pam_gym.controllers.base.Controller`.
 
     :param algo: ``ppo``, ``sac`` or ``td3``.
-    :param model_path: a run directory, a shipped folder or a model ``.zip`` (default:
-        the shipped ``baselines/policies/<algo>/``).
-    :param policy_hz: the agent's rate, Hz (default: from its model card).
+    :param model_path: a run folder (pam-train, rl-zoo3, shipped) or a model ``.zip``
+        (default: the shipped ``baselines/policies/<algo>/``); see
+        :mod:`pam_gym.baselines.files`.
+    :param policy_hz: the agent's rate, Hz: required for a bare zip, otherwise read from
+        the files (a different value is refused).
+    :param vecnormalize: the ``VecNormalize`` statistics of a bare zip, or ``False`` if
+        it was trained on raw observations; default: what the files say.
     :param deterministic: use the policy's mean action (default True).
-    :raises FileNotFoundError, ValueError: no model there, or a model of another
-        algorithm.
+    :raises ImportError: the ``rl`` extra is missing (the message says how to install it).
+    :raises FileNotFoundError: no model there, or the statistics it needs are missing.
+    :raises ValueError: a model of another algorithm, one that does not load, or a rate or
+        normalisation that cannot be told or contradicts the files.
     """
 
     def __init__(self, algo: str, model_path: str | Path | None = None, *,
-                 policy_hz: float | None = None, deterministic: bool = True) -> None:
+                 policy_hz: float | None = None,
+                 vecnormalize: str | Path | bool | None = None,
+                 deterministic: bool = True) -> None:
         if algo not in ALGOS:
             raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+        require_extra("rl", f"controller {algo!r}")
         self.name = algo
         self.algo = algo
         self.files = find_policy_files(POLICIES_DIR / algo if model_path is None
-                                       else model_path, policy_hz)
+                                       else model_path, policy_hz, vecnormalize)
         if self.files.algo is not None and self.files.algo != algo:
             raise ValueError(f"{str(self.files.model)!r} holds a {self.files.algo.upper()} "
                              f"model, not {algo.upper()}; use controllers.make("
-                             f"{self.files.algo!r}, model_path=...)")
-        self.policy_hz = float(policy_hz if policy_hz is not None else self.files.policy_hz)
-        if not math.isfinite(self.policy_hz) or self.policy_hz <= 0.0:
-            raise ValueError(f"policy_hz = {self.policy_hz!r} must be a positive rate, Hz")
+                             f"{self.files.algo!r}, model_path=...) (pam-eval --controller "
+                             f"{self.files.algo})")
+        self.policy_hz = self.files.policy_hz
         self.deterministic = bool(deterministic)
         self.model = _load_model(algo, self.files.model)
         self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize)
@@ -272,25 +193,36 @@ def _load_model(algo: str, path: Path) -> Any:
 
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
     try:
-        return cls.load(path, device="cpu")
-    except (KeyError, ValueError, TypeError) as err:
-        raise ValueError(f"cannot load {str(path)!r} as a {algo.upper()} model: {err}") from err
+        model = cls.load(path, device="cpu")
+    except Exception as err:  # noqa: BLE001 - SB3 raises many kinds on a foreign zip
+        raise ValueError(f"cannot load {str(path)!r} as a {algo.upper()} model: "
+                         f"{type(err).__name__}: {' '.join(str(err).split())}") from None
+    shape = getattr(model.observation_space, "shape", None)
+    if shape != (OBS_SIZE,):
+        raise ValueError(f"{str(path)!r} was trained on observations of shape {shape}; "
+                         f"PAM-Track-v0 gives ({OBS_SIZE},)")
+    return model
 
 
 def _load_stats(path: Path | None) -> tuple[Any, float, float]:
     """(obs_rms or None, clip_obs, epsilon) from a pickled ``VecNormalize``."""
     if path is None:
         return None, math.inf, 0.0
-    with path.open("rb") as f:
-        vn = pickle.load(f)  # noqa: S301 - our own training output
+    try:
+        with path.open("rb") as f:
+            vn = pickle.load(f)  # noqa: S301 - the user's own training output
+    except Exception as err:  # noqa: BLE001 - any unpickling failure is a bad file
+        raise ValueError(f"cannot read the VecNormalize statistics {str(path)!r}: "
+                         f"{type(err).__name__}: {err}") from None
+    if not hasattr(vn, "obs_rms") or not hasattr(vn, "clip_obs"):
+        raise ValueError(f"{str(path)!r} holds a {type(vn).__name__}, not SB3 VecNormalize "
+                         "statistics")
     if not getattr(vn, "norm_obs", False):
         return None, math.inf, 0.0
+    if np.shape(vn.obs_rms.mean) != (OBS_SIZE,):
+        raise ValueError(f"the statistics {str(path)!r} are for observations of shape "
+                         f"{np.shape(vn.obs_rms.mean)}; PAM-Track-v0 gives ({OBS_SIZE},)")
     return vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
-
-
-def make_policy(algo: str, model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:
-    """A :class:`PolicyController` for ``algo`` (the shipped model unless ``model_path``)."""
-    return PolicyController(algo, model_path, **kwargs)
 
 
 def make_ppo(model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:

@@ -4,8 +4,9 @@ Every executor does one thing: call a picklable, module-level function on each i
 list and yield ``(index, outcome)`` pairs as they finish (in completion order, not input
 order). ``outcome`` is the function's return value, or a :class:`LostCase` when the
 machinery (not the function) failed: a worker process died, a Ray task was lost. The
-function is expected to catch its own exceptions (``eval.robustness.run_case`` does and
-returns a row with the error), so a :class:`LostCase` always means "not computed".
+function is expected to catch its own exceptions (:func:`pam_gym.eval.cases.run_case`
+does and returns a row with the error), so a :class:`LostCase` always means "not
+computed".
 
 =============  ==============================================================================
 executor       what runs where

@@ -38,16 +38,16 @@ PROG = "pam-eval"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the study flags (``--robustness``, ``--sweep``, ``--study-seed``, ``--workers``,
     ``--executor``, ``--address``, ``--max-cases``) to pam-eval's parser."""
-    from pam_gym.eval.robustness import PARAMETERS
+    from pam_gym.quantities import QUANTITIES
 
     g = parser.add_argument_group(
-        "robustness study", "Monte Carlo over perturbed plants, or a one-parameter sweep "
-        "(eval.robustness documents the distributions); needs --out")
+        "robustness study", "Monte Carlo over perturbed plants, or a one-quantity sweep "
+        "(pam_gym.eval.studies documents the distribution); needs --out")
     g.add_argument("--robustness", type=int, metavar="N",
                    help="Monte Carlo over N sampled plants (plus the nominal one)")
     g.add_argument("--sweep", metavar="NAME=LO:HI:N",
-                   help="sweep one parameter over N points from LO to HI, the rest "
-                   f"nominal; NAME: {', '.join(PARAMETERS)}")
+                   help="sweep one quantity over N points from LO to HI (in the unit "
+                   f"of its name), the rest nominal; NAME: {', '.join(QUANTITIES)}")
     g.add_argument("--study-seed", type=int, default=0, metavar="S",
                    help="seed of the study's samples and sensor noise (default 0)")
     g.add_argument("--workers", type=int, metavar="N",
@@ -71,8 +71,8 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
-def _spec(args: argparse.Namespace, overrides: dict[str, Any]) -> Any:
-    from pam_gym.eval import robustness as rb
+def _study(args: argparse.Namespace, overrides: dict[str, Any]) -> Any:
+    from pam_gym.eval.studies import monte_carlo, sweep
 
     if args.robustness is not None and args.sweep is not None:
         raise ValueError("--robustness and --sweep are two studies; pass one of them")
@@ -88,8 +88,8 @@ def _spec(args: argparse.Namespace, overrides: dict[str, Any]) -> Any:
               "fidelity": getattr(args, "fidelity", "lab"),
               "params": getattr(args, "params", None), "controller_overrides": overrides}
     if args.robustness is not None:
-        return rb.monte_carlo(args.controller, args.robustness, **common)
-    return rb.sweep(args.controller, args.sweep, **common)
+        return monte_carlo(args.controller, args.robustness, **common)
+    return sweep(args.controller, args.sweep, **common)
 
 
 def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
@@ -99,8 +99,8 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     :param argv: the command line, for the report (optional)
     """
     from pam_gym.eval.executors import make_executor
-    from pam_gym.eval.robustness import run_study, summarize
-    from pam_gym.eval.robustness_report import summary_table, sweep_table, write_outputs
+    from pam_gym.eval.robustness import run_study
+    from pam_gym.eval.robustness_report import results_table, write_outputs
 
     def fail(err: BaseException) -> int:
         sys.stderr.write(f"{PROG}: error: {_one_line(err)}\n")
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
             # absolute: Ray workers need not start in this directory
             overrides = {c: {k: os.path.abspath(v) if k == "model_path" else v
                              for k, v in o.items()} for c, o in overrides.items()}
-        spec = _spec(args, overrides)
+        study = _study(args, overrides)
         if args.max_cases is not None and args.max_cases < 1:
             raise ValueError(f"--max-cases {args.max_cases}: must be >= 1")
         if args.workers is not None and args.workers < 1:
@@ -129,25 +129,19 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         return fail(err)
 
-    n_cases = len(spec.cases())
-    print(f"{spec.describe()}: {n_cases} cases into {args.out}/ ({executor.describe()})",
+    n_cases = len(study.cases())
+    print(f"{study.describe()}: {n_cases} cases into {args.out}/ ({executor.describe()})",
           flush=True)
     with executor:
         try:
             result = run_study(
-                spec, args.out, executor=executor, max_cases=args.max_cases,
+                study, args.out, executor=executor, max_cases=args.max_cases,
                 progress=getattr(args, "progress", None),
                 on_warning=lambda m: sys.stderr.write(f"{PROG}: warning: {m}\n"))
         except ValueError as err:  # e.g. --out holds another study
             return fail(err)
         print()
-        if spec.kind == "monte_carlo":
-            print("Headline errors over the sampled plants, mm (median / 95th percentile / "
-                  "worst, #sample); failures left the range, diverged or raised")
-            print(summary_table(summarize(result.frame)))
-        else:
-            print(f"Max error (S.S. for the step), mm, against {spec.grid.name}")
-            print(sweep_table(result.frame, spec))
+        print(results_table(study, result.frame))
         command = " ".join([PROG] + [shlex.quote(a) for a in (argv or [])]) if argv else None
         paths = write_outputs(
             result, plots=getattr(args, "plots", True), command=command, executor=executor,

@@ -9,16 +9,18 @@
 - :func:`plot_worst`: per experiment, each controller's worst sample re-run and drawn
   like the suite's figures (:func:`pam_gym.eval.plots.plot_experiment`): position and reference
   above, error below.
-- :func:`save_figures`: all of them into the study's folder.
+- :func:`save_figures`: all of them into the study's folder; :func:`overview_figure`
+  picks the first figure by the study's class (``functools.singledispatch``).
 
 "Headline error": the max error, or the steady-state error for the step
-(:func:`pam_gym.eval.robustness.primary_metric`).
+(:func:`pam_gym.eval.cases.primary_metric`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from functools import singledispatch
 from pathlib import Path
 from typing import Any
 
@@ -30,18 +32,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from pam_gym.eval.cases import NOMINAL_POINT, Case, primary_metric, trace_case  # noqa: E402
 from pam_gym.eval.experiments import get_experiment  # noqa: E402
-from pam_gym.eval.robustness import (  # noqa: E402
-    NOMINAL_POINT,
-    PARAMETERS,
-    Case,
-    StudyResult,
-    StudySpec,
-    primary_metric,
-    trace_case,
-)
+from pam_gym.eval.robustness import StudyResult  # noqa: E402
+from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy  # noqa: E402
+from pam_gym.quantities import QUANTITIES  # noqa: E402
 
-__all__ = ["plot_distributions", "plot_sweep", "plot_worst", "save_figures", "worst_cases"]
+__all__ = ["overview_figure", "plot_distributions", "plot_sweep", "plot_worst",
+           "save_figures", "worst_cases"]
 
 _LOG_SPREAD = 20.0  # max/min ratio of the plotted errors above which the axis is log
 _LABEL = {"max_error_mm": "max error (mm)", "ss_error_mm": "S.S. error (mm)"}
@@ -69,16 +67,16 @@ def _log_if_spread(ax, values: np.ndarray) -> None:
         ax.set_yscale("log")
 
 
-def plot_distributions(frame: pd.DataFrame, spec: StudySpec) -> Figure:
+def plot_distributions(frame: pd.DataFrame, study: MonteCarloStudy) -> Figure:
     """Box plots of the headline error per controller, one panel per experiment."""
-    fig, axes = _grid(len(spec.experiments))
-    colors = _colors(len(spec.controllers))
+    fig, axes = _grid(len(study.experiments))
+    colors = _colors(len(study.controllers))
     rng = np.random.default_rng(0)  # jitter of the dots only
     sampled = frame[frame["point"] != NOMINAL_POINT]
-    for ax, exp in zip(axes, spec.experiments, strict=True):
+    for ax, exp in zip(axes, study.experiments, strict=True):
         metric = primary_metric(exp)
         data, labels, nominal = [], [], []
-        for ctrl in spec.controllers:
+        for ctrl in study.controllers:
             g = sampled[(sampled["controller"] == ctrl) & (sampled["experiment"] == exp)]
             ok = g[g["status"] == "ok"][metric].to_numpy(dtype=float)
             data.append(ok[np.isfinite(ok)])
@@ -104,23 +102,23 @@ def plot_distributions(frame: pd.DataFrame, spec: StudySpec) -> Figure:
         _log_if_spread(ax, allv)
         ax.grid(True, axis="y", lw=0.4, alpha=0.6)
     axes[0].legend(loc="upper left", fontsize=7)
-    fig.suptitle(f"Robustness: {spec.n} sampled plants ({spec.fidelity} rig, seed "
-                 f"{spec.seed}); box quartiles, whiskers 5-95 %", fontsize=11)
+    fig.suptitle(f"Robustness: {study.n} sampled plants ({study.fidelity} rig, seed "
+                 f"{study.seed}); box quartiles, whiskers 5-95 %", fontsize=11)
     return fig
 
 
-def plot_sweep(frame: pd.DataFrame, spec: StudySpec) -> Figure:
-    """Headline error against the swept parameter, one curve per controller."""
-    name = spec.grid.name
-    param = PARAMETERS[name]
-    nominal = param.value(spec.params, spec.lab)
-    fig, axes = _grid(len(spec.experiments))
-    colors = _colors(len(spec.controllers))
-    for ax, exp in zip(axes, spec.experiments, strict=True):
+def plot_sweep(frame: pd.DataFrame, study: SweepStudy) -> Figure:
+    """Headline error against the swept quantity, one curve per controller."""
+    name = study.grid.name
+    quantity = QUANTITIES[name]
+    nominal = quantity.of(study.params, study.lab)
+    fig, axes = _grid(len(study.experiments))
+    colors = _colors(len(study.controllers))
+    for ax, exp in zip(axes, study.experiments, strict=True):
         metric = primary_metric(exp)
         plotted = []
         fails = []
-        for ctrl, c in zip(spec.controllers, colors, strict=True):
+        for ctrl, c in zip(study.controllers, colors, strict=True):
             g = frame[(frame["controller"] == ctrl) & (frame["experiment"] == exp)]
             g = g.sort_values("point")
             ok = g[g["status"] == "ok"]
@@ -139,25 +137,25 @@ def plot_sweep(frame: pd.DataFrame, spec: StudySpec) -> Figure:
             ax.plot([], [], "x", color="k", label="failed")
         ax.axvline(nominal, color="k", ls=":", lw=1.0, label=f"nominal {nominal:.4g}")
         ax.set_title(f"{exp}: {_LABEL[metric]}", fontsize=10)
-        ax.set_xlabel(param.doc)
+        ax.set_xlabel(quantity.doc)
         ax.set_ylabel(_LABEL[metric])
         ax.grid(True, lw=0.4, alpha=0.6)
     axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"Sweep of {param.doc}, everything else nominal ({spec.fidelity} rig)",
+    fig.suptitle(f"Sweep of {quantity.doc}, everything else nominal ({study.fidelity} rig)",
                  fontsize=11)
     return fig
 
 
-def worst_cases(frame: pd.DataFrame, spec: StudySpec) -> list[Case]:
+def worst_cases(frame: pd.DataFrame, study: Study) -> list[Case]:
     """Each controller's worst finished case on each experiment (by headline error).
 
     Monte Carlo: over the sampled plants (not the nominal one); sweep: over the grid.
     """
-    by_key = {c.key: c for c in spec.cases()}
+    by_key = {c.key: c for c in study.cases()}
     out = []
-    for exp in spec.experiments:
+    for exp in study.experiments:
         metric = primary_metric(exp)
-        for ctrl in spec.controllers:
+        for ctrl in study.controllers:
             g = frame[(frame["controller"] == ctrl) & (frame["experiment"] == exp)
                       & (frame["status"] == "ok") & (frame["point"] != NOMINAL_POINT)]
             g = g[np.isfinite(g[metric].to_numpy(dtype=float))]
@@ -167,20 +165,30 @@ def worst_cases(frame: pd.DataFrame, spec: StudySpec) -> list[Case]:
     return out
 
 
-def plot_worst(traces: list[Any], experiment: str, spec: StudySpec) -> Figure:
-    """:func:`pam_gym.eval.plots.plot_experiment` of each controller's worst trace; the legend
-    names the sample (``#i``; a sweep's point by its value)."""
+def plot_worst(traces: list[Any], experiment: str, study: Study) -> Figure:
+    """:func:`pam_gym.eval.plots.plot_experiment` of each controller's worst trace; the
+    legend names the point (:meth:`pam_gym.eval.studies.Study.point_label`)."""
     from pam_gym.eval.plots import plot_experiment
 
-    what = "sample" if spec.kind == "monte_carlo" else spec.grid.name
     return plot_experiment(traces, get_experiment(experiment),
-                           f"each controller's worst {what}, {spec.fidelity} rig")
+                           f"each controller's worst case, {study.fidelity} rig")
 
 
-def _label(case: Case, spec: StudySpec) -> str:
-    if spec.kind == "monte_carlo":
-        return f"{case.controller} (#{case.point})"
-    return f"{case.controller} ({spec.grid.name} = {spec.grid.values[case.point]:.4g})"
+@singledispatch
+def overview_figure(study: Study, frame: pd.DataFrame) -> tuple[Figure, str]:
+    """The study's first figure and its file name: ``distributions.png`` (Monte Carlo)
+    or ``sweep_<name>.png``."""
+    raise TypeError(f"no figure for a {type(study).__name__}")
+
+
+@overview_figure.register
+def _(study: MonteCarloStudy, frame: pd.DataFrame) -> tuple[Figure, str]:
+    return plot_distributions(frame, study), "distributions.png"
+
+
+@overview_figure.register
+def _(study: SweepStudy, frame: pd.DataFrame) -> tuple[Figure, str]:
+    return plot_sweep(frame, study), f"sweep_{study.grid.name}.png"
 
 
 def save_figures(result: StudyResult, out_dir: str | Path, executor: Any = None,
@@ -191,17 +199,15 @@ def save_figures(result: StudyResult, out_dir: str | Path, executor: Any = None,
     :param executor: an open :class:`pam_gym.eval.executors.Executor` to re-run the worst cases
         with (default: one after the other in this process)
     """
-    spec, frame = result.spec, result.frame
+    study, frame = result.study, result.frame
     out = Path(out_dir)
     written = []
-    if spec.kind == "monte_carlo":
-        fig, path = plot_distributions(frame, spec), out / "distributions.png"
-    else:
-        fig, path = plot_sweep(frame, spec), out / f"sweep_{spec.grid.name}.png"
+    fig, name = overview_figure(study, frame)
+    path = out / name
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     written.append(path)
-    cases = worst_cases(frame, spec)
+    cases = worst_cases(frame, study)
     if executor is None:
         outcomes = [(i, trace_case(c)) for i, c in enumerate(cases)]
     else:
@@ -211,11 +217,12 @@ def save_figures(result: StudyResult, out_dir: str | Path, executor: Any = None,
         if hasattr(tr, "t"):  # a Trace, not a LostCase
             case = cases[i]
             traces.setdefault(case.experiment, []).append(
-                (i, dataclasses.replace(tr, controller=_label(case, spec))))
-    for exp in spec.experiments:
+                (i, dataclasses.replace(
+                    tr, controller=f"{case.controller} ({study.point_label(case.point)})")))
+    for exp in study.experiments:
         if exp not in traces:
             continue
-        fig = plot_worst([tr for _, tr in sorted(traces[exp], key=lambda p: p[0])], exp, spec)
+        fig = plot_worst([tr for _, tr in sorted(traces[exp], key=lambda p: p[0])], exp, study)
         path = out / f"worst_{exp}.png"
         fig.savefig(path, dpi=dpi)
         plt.close(fig)

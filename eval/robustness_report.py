@@ -1,32 +1,44 @@
 """The files of a robustness study: ``cases.csv``, ``summary.csv``, ``report.md``, figures.
 
-:func:`write_outputs` writes them from a :class:`pam_gym.eval.robustness.StudyResult`;
-:func:`summary_table` and :func:`sweep_table` are the tables the CLI prints and the report
-holds. Errors in mm; the Monte Carlo cells read "median / p95 / worst (#sample)".
+:func:`write_outputs` writes them from a :class:`pam_gym.eval.robustness.StudyResult`.
+What differs between the two kinds of study is chosen by the study's class
+(``functools.singledispatch`` on :class:`pam_gym.eval.studies.MonteCarloStudy` and
+:class:`pam_gym.eval.studies.SweepStudy`), so that the study classes say what a study
+computes and this module how it is shown:
+
+- :func:`summary_frame`: ``summary.csv``. Monte Carlo: the statistics of
+  :func:`pam_gym.eval.study_summary.summarize`; sweep: the headline columns of each case.
+- :func:`results_table`: the table the CLI prints. Monte Carlo: :func:`summary_table`,
+  cells "median / p95 / worst (#sample)"; sweep: :func:`sweep_table`, one row per grid
+  value.
+- the sections of ``report.md`` (:func:`report_markdown`). Monte Carlo: the table, the
+  distribution and "what hurts" (:func:`pam_gym.eval.study_summary.sensitivity`); sweep:
+  the table.
+
+Errors are in mm.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from functools import singledispatch
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from pam_gym.eval.cases import primary_metric
 from pam_gym.eval.report import format_table
-from pam_gym.eval.robustness import (
-    DISTRIBUTION_PARAMETER,
-    PARAMETERS,
-    StudyResult,
-    StudySpec,
-    primary_metric,
-    sensitivity,
-    summarize,
-)
+from pam_gym.eval.robustness import StudyResult
+from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy
+from pam_gym.eval.study_summary import sensitivity, summarize
 from pam_gym.eval.suite import _one_line
+from pam_gym.quantities import QUANTITIES
+from pam_gym.randomization import Relative
 
-__all__ = ["report_markdown", "summary_table", "sweep_table", "write_outputs"]
+__all__ = ["report_markdown", "results_table", "summary_frame", "summary_table",
+           "sweep_table", "write_outputs"]
 
 
 def _fmt(v: float) -> str:
@@ -59,103 +71,150 @@ def summary_table(summary: pd.DataFrame, markdown: bool = False) -> str:
     return format_table(header, rows, markdown)
 
 
-def sweep_table(frame: pd.DataFrame, spec: StudySpec, markdown: bool = False) -> str:
+def sweep_table(frame: pd.DataFrame, study: SweepStudy, markdown: bool = False) -> str:
     """The sweep tables, one per experiment: a row per grid value, the headline error
     (mm) of each controller as columns; a failed case shows how it ended."""
-    name = spec.grid.name
+    name = study.grid.name
     index = {(r["controller"], r["experiment"], int(r["point"])): r
              for _, r in frame.iterrows()}
     blocks = []
-    for e in spec.experiments:
+    for e in study.experiments:
         metric = primary_metric(e)
         rows = []
-        for j, v in enumerate(spec.grid.values):
+        for j, v in enumerate(study.grid.values):
             cells = [f"{v:.4g}"]
-            for c in spec.controllers:
+            for c in study.controllers:
                 r = index.get((c, e, j))
                 cells.append("." if r is None else _fmt(r[metric]) if r["status"] == "ok"
                              else r["status"])
             rows.append(cells)
         what = "max error" if metric == "max_error_mm" else "S.S. error"
-        table = format_table([name, *spec.controllers], rows, markdown)
+        table = format_table([name, *study.controllers], rows, markdown)
         blocks.append(f"### {e}: {what} (mm)\n\n{table}" if markdown
                       else f"{e}: {what} (mm)\n{table}")
     return "\n\n".join(blocks)
 
 
-def _distribution_rows(spec: StudySpec) -> list[list[str]]:
+@singledispatch
+def summary_frame(study: Study, frame: pd.DataFrame) -> pd.DataFrame:
+    """What ``summary.csv`` holds for this kind of study (module docs)."""
+    raise TypeError(f"no summary for a {type(study).__name__}")
+
+
+@summary_frame.register
+def _(study: MonteCarloStudy, frame: pd.DataFrame) -> pd.DataFrame:
+    return summarize(frame)
+
+
+@summary_frame.register
+def _(study: SweepStudy, frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[["controller", "experiment", "point", study.grid.name, "status",
+                  "max_error_mm", "ss_error_mm"]].copy()
+
+
+@singledispatch
+def results_table(study: Study, frame: pd.DataFrame) -> str:
+    """A caption line and the study's table, as the CLI prints it (module docs)."""
+    raise TypeError(f"no table for a {type(study).__name__}")
+
+
+@results_table.register
+def _(study: MonteCarloStudy, frame: pd.DataFrame) -> str:
+    return ("Headline errors over the sampled plants, mm (median / 95th percentile / "
+            "worst, #sample); failures left the range, diverged or raised\n"
+            + summary_table(summarize(frame)))
+
+
+@results_table.register
+def _(study: SweepStudy, frame: pd.DataFrame) -> str:
+    return (f"Max error (S.S. for the step), mm, against {study.grid.name}\n"
+            + sweep_table(frame, study))
+
+
+def _distribution_rows(study: MonteCarloStudy) -> list[list[str]]:
     rows = []
-    for dname, bounds in spec.distribution.ranges().items():
-        p = PARAMETERS[DISTRIBUTION_PARAMETER[dname]]
-        nominal = p.value(spec.params, spec.lab)
+    for name, bounds in study.distribution.ranges().items():
+        nominal = QUANTITIES[name].of(study.params, study.lab)
         if bounds is None:
-            rows.append([p.name, f"{nominal:.4g}", "nominal (not varied)"])
-            continue
-        if dname.endswith("_scale"):
-            lo, hi = bounds[0] * nominal, bounds[1] * nominal
-            text = f"uniform x{bounds[0]:g} .. x{bounds[1]:g} = {lo:.4g} .. {hi:.4g}"
+            text = "nominal (not varied)"
+        elif isinstance(bounds, Relative):
+            text = (f"uniform {bounds} = {bounds.low * nominal:.4g} .. "
+                    f"{bounds.high * nominal:.4g}")
         else:
-            lo = bounds[0] / p.to_si - (spec.params.Patm / p.to_si if p.gauge else 0.0)
-            hi = bounds[1] / p.to_si - (spec.params.Patm / p.to_si if p.gauge else 0.0)
-            text = f"uniform {lo:.4g} .. {hi:.4g}"
-        rows.append([p.name, f"{nominal:.4g}", text])
+            text = f"uniform {bounds[0]:.4g} .. {bounds[1]:.4g}"
+        rows.append([name, f"{nominal:.4g}", text])
     return rows
+
+
+@singledispatch
+def _sections(study: Study, frame: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    raise TypeError(f"no report for a {type(study).__name__}")
+
+
+@_sections.register
+def _(study: MonteCarloStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    parts = ["## Errors over the sampled plants", "",
+             "Errors in mm (true contraction minus reference). Statistics over the "
+             "cases that finished (`ok`); `failed` counts the others (left the range, "
+             "diverged or raised), which the statistics therefore do not see. "
+             "`nominal`: the unperturbed plant. `#`: the sample that gave the worst "
+             "value (`cases.csv`, column `point`).", "",
+             summary_table(summary, markdown=True), "",
+             "## The distribution", "",
+             "Every sample draws each quantity independently (`pam_gym.eval.studies` "
+             "says why these ranges). Sample i is the same plant for every controller "
+             "and experiment; `xA .. xB`: factors on the nominal value.", "",
+             format_table(["quantity", "nominal", "distribution"],
+                          _distribution_rows(study), True), ""]
+    sens = sensitivity(frame)
+    lines = []
+    for (c, e), g in sens.groupby(["controller", "experiment"], sort=False):
+        top = g.reindex(g["rho"].abs().sort_values(ascending=False).index).head(3)
+        top = top[top["rho"].abs() >= 0.3]
+        if len(top):
+            lines.append(f"- {c}, {e}: " + ", ".join(
+                f"{q} {rho:+.2f}" for q, rho in zip(top["quantity"], top["rho"],
+                                                    strict=True)))
+    if lines:
+        parts += ["## What hurts", "", "Spearman rank correlation of the headline "
+                  "error with each drawn quantity (|rho| >= 0.3, strongest three; "
+                  "+ means the error grows with the quantity).", ""] + lines + [""]
+    return parts
+
+
+@_sections.register
+def _(study: SweepStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    name = study.grid.name
+    return [f"## Headline error against {name}", "",
+            f"{QUANTITIES[name].doc}; everything else nominal. Max error (S.S. error for "
+            "the step), mm; a failed case shows how it ended.", "",
+            sweep_table(frame, study, markdown=True), ""]
 
 
 def report_markdown(result: StudyResult, summary: pd.DataFrame | None = None,
                     images: Sequence[str] = (), command: str | None = None) -> str:
-    """``report.md``: settings, the table (Monte Carlo or sweep), failures, figures."""
-    spec, frame = result.spec, result.frame
-    title = "Robustness study" if spec.kind == "monte_carlo" else f"Sweep of {spec.grid.name}"
-    settings = [["study", spec.describe()], ["fingerprint", spec.fingerprint()],
+    """``report.md``: settings, the study's sections (module docs), failures, figures.
+
+    :param summary: the study's :func:`summary_frame` (computed if None)
+    """
+    study, frame = result.study, result.frame
+    summary = summary_frame(study, frame) if summary is None else summary
+    settings = [["study", study.describe()], ["fingerprint", study.fingerprint()],
                 ["cases", f"{len(frame)} of {result.n_total} finished"
                  + ("" if result.complete else " (INCOMPLETE: rerun the same command)")],
                 ["this run", f"{result.n_computed} computed, {result.n_reused} reused, "
                  f"{result.wall_s:.1f} s wall ({result.executor}); "
                  f"{result.cases_per_s:.2f} cases/s, real-time factor "
                  f"{result.real_time_factor:.1f}x"],
-                ["control rate", f"{spec.control_hz:g} Hz"]]
+                ["control rate", f"{study.control_hz:g} Hz"]]
     if command:
         settings.insert(0, ["command", f"`{command}`"])
-    if spec.controller_overrides:
+    if study.controller_overrides:
         settings.append(["controller overrides", "; ".join(
             f"{c}: {', '.join(f'{k}={v}' for k, v in o.items())}"
-            for c, o in spec.controller_overrides.items())])
-    parts = [f"# {title}", "", format_table(["setting", "value"], settings, True), ""]
-    if spec.kind == "monte_carlo":
-        summary = summarize(frame) if summary is None else summary
-        parts += ["## Errors over the sampled plants", "",
-                  "Errors in mm (true contraction minus reference). Statistics over the "
-                  "cases that finished (`ok`); `failed` counts the others (left the range, "
-                  "diverged or raised), which the statistics therefore do not see. "
-                  "`nominal`: the unperturbed plant. `#`: the sample that gave the worst "
-                  "value (`cases.csv`, column `point`).", "",
-                  summary_table(summary, markdown=True), "",
-                  "## The distribution", "",
-                  "Every sample draws each parameter independently (`eval.robustness`, "
-                  "module docs: why these ranges). Sample i is the same plant for every "
-                  "controller and experiment.", "",
-                  format_table(["parameter", "nominal", "distribution"],
-                               _distribution_rows(spec), True), ""]
-        sens = sensitivity(frame)
-        if len(sens):
-            lines = []
-            for (c, e), g in sens.groupby(["controller", "experiment"], sort=False):
-                top = g.reindex(g["rho"].abs().sort_values(ascending=False).index).head(3)
-                top = top[top["rho"].abs() >= 0.3]
-                if len(top):
-                    lines.append(f"- {c}, {e}: " + ", ".join(
-                        f"{p} {rho:+.2f}" for p, rho in zip(top["parameter"], top["rho"],
-                                                            strict=True)))
-            if lines:
-                parts += ["## What hurts", "", "Spearman rank correlation of the headline "
-                          "error with each drawn parameter (|rho| >= 0.3, strongest three; "
-                          "+ means the error grows with the parameter).", ""] + lines + [""]
-    else:
-        parts += [f"## Headline error against {spec.grid.name}", "",
-                  f"{PARAMETERS[spec.grid.name].doc}; everything else nominal. Max error "
-                  "(S.S. error for the step), mm; a failed case shows how it ended.", "",
-                  sweep_table(frame, spec, markdown=True), ""]
+            for c, o in study.controller_overrides.items())])
+    parts = [f"# {study.title}", "", format_table(["setting", "value"], settings, True), ""]
+    parts += _sections(study, frame, summary)
     failed = frame[frame["status"] != "ok"]
     if len(failed):
         rows = [[r["controller"], r["experiment"], str(r["point"]), r["status"],
@@ -187,11 +246,7 @@ def write_outputs(result: StudyResult, plots: bool = True, command: str | None =
     frame = result.frame
     written = [out / "cases.csv", out / "summary.csv"]
     frame.to_csv(written[0], index=False)
-    if result.spec.kind == "monte_carlo":
-        summary = summarize(frame)
-    else:
-        summary = frame[["controller", "experiment", "point", result.spec.grid.name,
-                         "status", "max_error_mm", "ss_error_mm"]].copy()
+    summary = summary_frame(result.study, frame)
     summary.to_csv(written[1], index=False)
     images: list[Path] = []
     if plots and len(frame):
@@ -205,8 +260,7 @@ def write_outputs(result: StudyResult, plots: bool = True, command: str | None =
                            f"{_one_line(err)}")
         written += images
     md = out / "report.md"
-    md.write_text(report_markdown(result, summary if result.spec.kind == "monte_carlo"
-                                  else None, [p.name for p in images], command),
+    md.write_text(report_markdown(result, summary, [p.name for p in images], command),
                   encoding="utf-8")
     written.append(md)
     return written

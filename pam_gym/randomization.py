@@ -1,39 +1,56 @@
 """Domain randomisation: a distribution over plants and sensors, sampled per episode.
 
-A :class:`DomainRandomization` is a frozen set of uniform ranges. ``PAM-Track-v0`` with
-``randomize=True`` uses the documented defaults below and draws one plant per reset from
-its own ``np_random``; pass a ``DomainRandomization`` to change the ranges, or use
-:meth:`DomainRandomization.sample` on its own (e.g. for a robustness study) with any
-``numpy.random.Generator``.
+A :class:`DomainRandomization` is a frozen set of uniform ranges, one per quantity of
+:data:`pam_gym.quantities.QUANTITIES` and under the same name (``payload_kg``,
+``stiffness_n_per_mm``, ...: the names of a robustness study's columns and of
+``pam-eval --sweep``). ``PAM-Track-v0`` with ``randomize=True`` uses the documented
+defaults below and draws one plant per reset from its own ``np_random``; pass a
+``DomainRandomization`` to change the ranges, or call :meth:`DomainRandomization.sample`
+on its own (a robustness study does) with any ``numpy.random.Generator``.
 
-==========================  ===================  ======================================
-field                       default range        what it draws
-==========================  ===================  ======================================
-``mass_kg``                 0.45 .. 1.35 kg      payload mass M, absolute (nominal 0.45 kg)
-``stiffness_scale``         x0.8 .. x1.2         factor on the stiffness k
-``supply_pressure_pa``      391.3 .. 491.3 kPa   supply pressure Ps, absolute (nominal 441.3)
-``discharge_scale``         x0.85 .. x1.15       factor on the discharge coefficient Cf
-``temperature_k``           283 .. 308 K         air temperature T, absolute (nominal 293.15)
-``position_noise_scale``    x0.5 .. x2           factor on the position noise (1 sigma)
-``pressure_noise_scale``    x0.5 .. x2           factor on the pressure noise (1 sigma)
-``damping_scale``           None (off)           factor on the viscous damping c
-``friction_scale``          None (off)           factor on the pressure friction mu
-``valve_bandwidth_hz``      None (off)           valve spool bandwidth, Hz, absolute
-``position_quantum_scale``  None (off)           factor on the position quantum
-``pressure_quantum_scale``  None (off)           factor on the pressure quantum
-==========================  ===================  ======================================
+A range is one of two kinds, and the value says which:
+
+- ``(low, high)``: absolute, in the unit of the name (``payload_kg=(0.45, 1.35)`` is
+  0.45 to 1.35 kg, ``supply_kpa_gauge=(290, 390)`` 290 to 390 kPa above atmosphere);
+- ``Relative(low, high)``: factors on the nominal value, whatever the nominal plant or
+  rig is (``stiffness_n_per_mm=Relative(0.8, 1.2)`` is 80 to 120 % of its ``k``; a
+  factor on ``supply_kpa_gauge`` scales the pressure above atmosphere). A relative range
+  follows a non-default nominal plant, and a factor on a noise or quantum that the
+  nominal rig switches off (fidelity ``ideal``: 0) leaves it off.
+
+Whether a range is physical (a positive payload, a supply above atmosphere, a
+non-negative noise) is decided by the model's own validation, which
+:meth:`DomainRandomization.check` applies to every corner of the ranges; the env and a
+robustness study call it before anything runs.
+
+=========================  ====================  ============================================
+field                      default range         what it draws
+=========================  ====================  ============================================
+``payload_kg``             0.45 .. 1.35          moving mass, kg (nominal 0.45)
+``stiffness_n_per_mm``     Relative(0.8, 1.2)    stiffness, N/mm (nominal 9.5)
+``supply_kpa_gauge``       290 .. 390            supply pressure, kPa gauge (nominal 340)
+``discharge_coefficient``  Relative(0.85, 1.15)  valve discharge coefficient (nominal 0.5898)
+``temperature_k``          283 .. 308            air temperature, K (nominal 293.15)
+``position_noise_um``      Relative(0.5, 2)      position noise, 1 sigma, um (nominal 3.5)
+``pressure_noise_pa``      Relative(0.5, 2)      pressure noise, 1 sigma, Pa (nominal 300)
+``damping_n_s_per_mm``     None (off)            viscous damping, N s/mm
+``friction_mm_s``          None (off)            pressure-proportional friction, mm s
+``valve_bandwidth_hz``     None (off)            valve spool bandwidth, Hz
+``position_quantum_um``    None (off)            position resolution, um
+``pressure_quantum_pa``    None (off)            pressure resolution, Pa
+=========================  ====================  ============================================
 
 Every value is uniform on its range, drawn in the order of the table (one
-``rng.uniform(low, high)`` call each); a field set to ``None`` is not randomised and
-draws nothing. "Factor" fields multiply the value of the plant or lab they are given;
-the others replace it.
+``rng.uniform(low, high)`` call each): an absolute range is drawn between its bounds
+converted to SI, a relative one between its factors, which then scale the nominal value.
+A field set to ``None`` is not randomised and draws nothing.
 
 The last five fields are off by default, so ``randomize=True`` (training) draws exactly
-the first seven; they exist for robustness studies (:mod:`pam_gym.eval.robustness`). They come
-last in the draw order, so switching them on leaves the first seven draws of a seed
-unchanged. A larger ``damping_scale`` or ``friction_scale``, or a lighter mass, makes the
-plant stiffer: the env then takes more RK4 sub-steps per period
-(:func:`pam_gym.dynamics.max_stable_substep`) and runs slower.
+the first seven; a robustness study (:mod:`pam_gym.eval.studies`) switches them on. They
+come last in the draw order, so switching them on leaves the first seven draws of a seed
+unchanged. More damping or friction, or a lighter payload, makes the plant stiffer: the
+env then takes more RK4 sub-steps per period (:func:`pam_gym.dynamics.max_stable_substep`)
+and runs slower.
 """
 
 from __future__ import annotations
@@ -48,101 +65,86 @@ import numpy as np
 
 from pam_gym.lab import LabConfig
 from pam_gym.params import PAMParams, resolve_params
+from pam_gym.quantities import QUANTITIES
 
-__all__ = ["DomainRandomization", "resolve_randomization"]
+__all__ = ["DomainRandomization", "Relative", "resolve_randomization"]
+
+
+@dataclass(frozen=True)
+class Relative:
+    """A range as factors on the nominal value: ``Relative(0.8, 1.2)`` draws between 80 %
+    and 120 % of it (dimensionless; validated by the :class:`DomainRandomization` that
+    holds it).
+
+    :param low: smallest factor, > 0
+    :param high: largest factor, >= low
+    """
+
+    low: float
+    high: float
+
+    def __str__(self) -> str:
+        return f"x{self.low:g} .. x{self.high:g}"
+
 
 Range = tuple[float, float]
-
-# field -> (plant or lab field it acts on, "absolute" (replaces it) or "scale" (multiplies it))
-_TARGETS: dict[str, tuple[str, str]] = {
-    "mass_kg": ("M", "absolute"),
-    "stiffness_scale": ("k", "scale"),
-    "supply_pressure_pa": ("Ps", "absolute"),
-    "discharge_scale": ("Cf", "scale"),
-    "temperature_k": ("T", "absolute"),
-    "position_noise_scale": ("position_noise_m", "scale"),
-    "pressure_noise_scale": ("pressure_noise_pa", "scale"),
-    # off by default (robustness studies); appended so that existing seeds reproduce
-    "damping_scale": ("c", "scale"),
-    "friction_scale": ("mu", "scale"),
-    "valve_bandwidth_hz": ("valve_bandwidth_hz", "absolute"),
-    "position_quantum_scale": ("position_quantum_m", "scale"),
-    "pressure_quantum_scale": ("pressure_quantum_pa", "scale"),
-}
-_PLANT_FIELDS = ("mass_kg", "stiffness_scale", "supply_pressure_pa", "discharge_scale",
-                 "temperature_k", "damping_scale", "friction_scale")
-_LAB_FIELDS = tuple(name for name in _TARGETS if name not in _PLANT_FIELDS)
+"""An absolute range (low, high), in the unit of the field's name."""
 
 
 @dataclass(frozen=True)
 class DomainRandomization:
-    """Uniform ranges (low, high) for the per-episode plant and sensors (module table).
+    """Uniform ranges for the per-episode plant and sensors (module table).
 
-    :param mass_kg: payload mass M, kg (absolute), or None.
-    :param stiffness_scale: factor on k, dimensionless, or None.
-    :param supply_pressure_pa: supply pressure Ps, Pa absolute, or None.
-    :param discharge_scale: factor on Cf, dimensionless, or None.
-    :param temperature_k: air temperature T, K, or None.
-    :param position_noise_scale: factor on the position noise std, or None.
-    :param pressure_noise_scale: factor on the pressure noise std, or None.
-    :param damping_scale: factor on the viscous damping c, or None (default).
-    :param friction_scale: factor on the pressure friction mu, or None (default).
-    :param valve_bandwidth_hz: valve spool bandwidth, Hz (absolute), or None (default).
-    :param position_quantum_scale: factor on the position quantum, or None (default).
-    :param pressure_quantum_scale: factor on the pressure quantum, or None (default).
-    :raises ValueError: a range that is not two finite numbers with 0 < low <= high.
+    Each field is an absolute range ``(low, high)`` in the unit of its name, a
+    :class:`Relative` range of factors on the nominal value, or None (not randomised).
+
+    :param payload_kg: moving mass, kg.
+    :param stiffness_n_per_mm: stiffness, N/mm.
+    :param supply_kpa_gauge: supply pressure, kPa above atmosphere.
+    :param discharge_coefficient: valve discharge coefficient, dimensionless.
+    :param temperature_k: air temperature, K.
+    :param position_noise_um: position noise (1 sigma), um.
+    :param pressure_noise_pa: pressure noise (1 sigma), Pa.
+    :param damping_n_s_per_mm: viscous damping, N s/mm (default off).
+    :param friction_mm_s: pressure-proportional friction, mm s (default off).
+    :param valve_bandwidth_hz: valve spool bandwidth, Hz (default off).
+    :param position_quantum_um: position resolution, um (default off).
+    :param pressure_quantum_pa: pressure resolution, Pa (default off).
+    :raises ValueError: a range that is not two finite numbers with low <= high, or a
+        factor that is not > 0 (physical limits: :meth:`check`).
     """
 
-    mass_kg: Range | None = (0.45, 1.35)
-    stiffness_scale: Range | None = (0.8, 1.2)
-    supply_pressure_pa: Range | None = (391.3e3, 491.3e3)
-    discharge_scale: Range | None = (0.85, 1.15)
-    temperature_k: Range | None = (283.0, 308.0)
-    position_noise_scale: Range | None = (0.5, 2.0)
-    pressure_noise_scale: Range | None = (0.5, 2.0)
-    damping_scale: Range | None = None
-    friction_scale: Range | None = None
-    valve_bandwidth_hz: Range | None = None
-    position_quantum_scale: Range | None = None
-    pressure_quantum_scale: Range | None = None
+    payload_kg: Range | Relative | None = (0.45, 1.35)
+    stiffness_n_per_mm: Range | Relative | None = Relative(0.8, 1.2)
+    supply_kpa_gauge: Range | Relative | None = (290.0, 390.0)
+    discharge_coefficient: Range | Relative | None = Relative(0.85, 1.15)
+    temperature_k: Range | Relative | None = (283.0, 308.0)
+    position_noise_um: Range | Relative | None = Relative(0.5, 2.0)
+    pressure_noise_pa: Range | Relative | None = Relative(0.5, 2.0)
+    damping_n_s_per_mm: Range | Relative | None = None
+    friction_mm_s: Range | Relative | None = None
+    valve_bandwidth_hz: Range | Relative | None = None
+    position_quantum_um: Range | Relative | None = None
+    pressure_quantum_pa: Range | Relative | None = None
 
     def __post_init__(self) -> None:
-        for name in _TARGETS:
+        for name in _FIELDS:
             value = getattr(self, name)
-            if value is None:
-                continue
-            object.__setattr__(self, name, _check_range(name, value))
+            if value is not None:
+                object.__setattr__(self, name, _check_range(name, value))
 
     @classmethod
     def none(cls) -> DomainRandomization:
         """No field randomised (sampling returns the nominal plant and lab, drawing nothing)."""
-        return cls(**{name: None for name in _TARGETS})
+        return cls(**dict.fromkeys(_FIELDS))
 
-    def replace(self, **changes: Range | None) -> DomainRandomization:
+    def replace(self, **changes: Range | Relative | None) -> DomainRandomization:
         """A copy with some ranges changed (validated)."""
         return dataclasses.replace(self, **changes)
 
-    def ranges(self) -> dict[str, Range | None]:
-        """Field name -> (low, high) or None, in the draw order."""
-        return {name: getattr(self, name) for name in _TARGETS}
-
-    def sample_params(self, rng: np.random.Generator, params: PAMParams) -> PAMParams:
-        """Draw a plant only: M, k, Ps, Cf, T, c, mu from their ranges (table order).
-
-        :param rng: the only source of randomness.
-        :param params: the nominal plant that the scale factors multiply.
-        :raises ValueError: the drawn plant is not physical (see :meth:`check`).
-        """
-        overrides = self._draw_all(rng, _PLANT_FIELDS, params)
-        return resolve_params(params, overrides) if overrides else params
-
-    def sample_lab(self, rng: np.random.Generator, lab: LabConfig) -> LabConfig:
-        """Draw the lab only: the noise factors, then bandwidth and quanta (table order).
-
-        :param rng: the only source of randomness. :param lab: the nominal lab.
-        """
-        changes = self._draw_all(rng, _LAB_FIELDS, lab)
-        return lab.replace(**changes) if changes else lab
+    def ranges(self) -> dict[str, Range | Relative | None]:
+        """Field name -> its range or None, in the draw order."""
+        return {name: getattr(self, name) for name in _FIELDS}
 
     def sample(
         self,
@@ -152,10 +154,13 @@ class DomainRandomization:
     ) -> tuple[PAMParams, LabConfig]:
         """Draw one episode's plant and lab, every field in the table's order (module docs).
 
+        Ranges are not checked here (:meth:`check` is, once, by the env or study).
+
         :param rng: the only source of randomness (e.g. the env's ``np_random``).
         :param params: nominal plant; None = preset ``reconstructed``.
         :param lab: nominal lab; None = ``LabConfig.lab()``.
         :return: (plant, lab) for the episode.
+        :raises ValueError: a drawn value that the plant or rig refuses.
         """
         if not isinstance(rng, np.random.Generator):
             raise ValueError(
@@ -164,83 +169,95 @@ class DomainRandomization:
             )
         params = resolve_params(params)
         lab = LabConfig.lab() if lab is None else lab
-        overrides: dict[str, float] = {}
-        changes: dict[str, float] = {}
-        for name in _TARGETS:  # the table's order, plant and lab fields interleaved
-            value = self._draw(rng, name, params if name in _PLANT_FIELDS else lab)
-            if value is not None:
-                target = overrides if name in _PLANT_FIELDS else changes
-                target[_TARGETS[name][0]] = value
-        return (resolve_params(params, overrides) if overrides else params,
-                lab.replace(**changes) if changes else lab)
+        plant: dict[str, float] = {}
+        rig: dict[str, float] = {}
+        for name in _FIELDS:  # the table's order, plant and lab fields interleaved
+            bounds = getattr(self, name)
+            if bounds is None:
+                continue
+            q = QUANTITIES[name]
+            if isinstance(bounds, Relative):
+                factor = float(rng.uniform(bounds.low, bounds.high))
+                value = q.scaled_field(factor, params, lab)
+            else:
+                value = float(rng.uniform(q.to_field(bounds[0], params),
+                                          q.to_field(bounds[1], params)))
+            (plant if q.target == "plant" else rig)[q.field] = value
+        return (resolve_params(params, plant) if plant else params,
+                lab.replace(**rig) if rig else lab)
 
     def check(self, params: PAMParams) -> None:
-        """Fail now if some plant inside the ranges is not physical.
+        """Fail now if some plant or rig inside the ranges is not physical.
 
-        Builds every corner of the plant ranges (the extremes of M, k, Ps, Cf, T, c, mu) around
-        ``params`` and validates it.
+        Builds every corner of the plant ranges (the extremes of each randomised plant
+        quantity, together) around ``params`` and validates it as a plant
+        (:class:`PAMParams`); then each end of each rig range, as a rig
+        (:class:`LabConfig`: the rig's limits hold for each element on its own, and a
+        positive factor keeps a valid rig valid, so the nominal rig does not matter).
 
         :param params: the nominal plant the env will randomise.
         :raises ValueError: naming the corner and what is violated.
         """
+        lab = LabConfig.lab()
         axes = []
-        for name in _PLANT_FIELDS:
-            rng_ = getattr(self, name)
-            if rng_ is not None:
-                axes.append([(name, v) for v in sorted(set(rng_))])
+        for name in _FIELDS:
+            q, bounds = QUANTITIES[name], getattr(self, name)
+            if bounds is None:
+                continue
+            if isinstance(bounds, Relative):
+                ends = {q.scaled_field(f, params, lab) for f in (bounds.low, bounds.high)}
+            else:
+                ends = {q.to_field(b, params) for b in bounds}
+            if q.target == "plant":
+                axes.append([(q, si) for si in sorted(ends)])
+                continue
+            for si in sorted(ends):
+                try:
+                    lab.replace(**{q.field: si})
+                except ValueError as err:
+                    raise ValueError(
+                        f"domain randomisation reaches an impossible rig at {q.name} = "
+                        f"{q.from_field(si, params):g}: {err}. Narrow that range."
+                    ) from None
         for corner in itertools.product(*axes):
-            overrides = {}
-            for name, v in corner:
-                target, kind = _TARGETS[name]
-                overrides[target] = v * getattr(params, target) if kind == "scale" else v
             try:
-                resolve_params(params, overrides)
+                resolve_params(params, {q.field: si for q, si in corner})
             except ValueError as err:
-                described = ", ".join(f"{n} = {v:g}" for n, v in corner)
+                described = ", ".join(f"{q.name} = {q.from_field(si, params):g}"
+                                      for q, si in corner)
                 raise ValueError(
                     f"domain randomisation reaches an impossible plant at {described}: "
                     f"{err}. Narrow that range."
                 ) from None
 
-    def _draw_all(self, rng: np.random.Generator, names: Sequence[str],
-                  base: object) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for name in names:
-            value = self._draw(rng, name, base)
-            if value is not None:
-                out[_TARGETS[name][0]] = value
-        return out
 
-    def _draw(self, rng: np.random.Generator, name: str, base: object) -> float | None:
-        bounds = getattr(self, name)
-        if bounds is None:
-            return None
-        value = float(rng.uniform(bounds[0], bounds[1]))
-        target, kind = _TARGETS[name]
-        return value * float(getattr(base, target)) if kind == "scale" else value
+_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DomainRandomization))
 
 
-def _check_range(name: str, value: Sequence[float]) -> Range:
+def _check_range(name: str, value: Range | Relative | Sequence[float]) -> Range | Relative:
+    relative = isinstance(value, Relative)
     try:
-        low, high = (float(v) for v in value)
+        low, high = ((value.low, value.high) if relative else value)
+        low, high = float(low), float(high)
     except (TypeError, ValueError):
         raise ValueError(
             f"domain randomisation {name} = {value!r} must be a pair (low, high) of numbers "
-            "or None"
+            "in the unit of its name, a Relative(low, high) of factors on the nominal "
+            "value, or None"
         ) from None
     if not (math.isfinite(low) and math.isfinite(high)):
-        raise ValueError(f"domain randomisation {name} = ({low}, {high}) must be finite")
+        raise ValueError(f"domain randomisation {name} = {value!r} must be finite")
     if low > high:
         raise ValueError(
-            f"domain randomisation {name} = ({low}, {high}) has low > high; "
+            f"domain randomisation {name} = {value!r} has low > high; "
             "pass (low, high) with low <= high"
         )
-    if low <= 0.0:
+    if relative and low <= 0.0:
         raise ValueError(
-            f"domain randomisation {name} = ({low}, {high}) must be > 0 throughout "
-            "(masses, pressures, temperatures, bandwidths and factors are positive)"
+            f"domain randomisation {name} = {value!r}: factors must be > 0; pass e.g. "
+            "Relative(0.5, 2.0), or an absolute (low, high) in the unit of the name"
         )
-    return (low, high)
+    return Relative(low, high) if relative else (low, high)
 
 
 def resolve_randomization(

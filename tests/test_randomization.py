@@ -2,32 +2,51 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
 
+from pam_gym import randomization
 from pam_gym.env import PAMTrackEnv
 from pam_gym.lab import LabConfig
 from pam_gym.params import preset
-from pam_gym.randomization import DomainRandomization, resolve_randomization
+from pam_gym.quantities import QUANTITIES, quantity_values
+from pam_gym.randomization import DomainRandomization, Relative, resolve_randomization
 
 
 def test_default_ranges_are_the_documented_ones():
     assert DomainRandomization().ranges() == {
-        "mass_kg": (0.45, 1.35),
-        "stiffness_scale": (0.8, 1.2),
-        "supply_pressure_pa": (391.3e3, 491.3e3),
-        "discharge_scale": (0.85, 1.15),
+        "payload_kg": (0.45, 1.35),
+        "stiffness_n_per_mm": Relative(0.8, 1.2),
+        "supply_kpa_gauge": (290.0, 390.0),
+        "discharge_coefficient": Relative(0.85, 1.15),
         "temperature_k": (283.0, 308.0),
-        "position_noise_scale": (0.5, 2.0),
-        "pressure_noise_scale": (0.5, 2.0),
-        "damping_scale": None,
-        "friction_scale": None,
+        "position_noise_um": Relative(0.5, 2.0),
+        "pressure_noise_pa": Relative(0.5, 2.0),
+        "damping_n_s_per_mm": None,
+        "friction_mm_s": None,
         "valve_bandwidth_hz": None,
-        "position_quantum_scale": None,
-        "pressure_quantum_scale": None,
+        "position_quantum_um": None,
+        "pressure_quantum_pa": None,
     }
+    for name, bounds in DomainRandomization().ranges().items():
+        row = next(line for line in randomization.__doc__.splitlines()
+                   if re.match(rf"``{name}``\s{{2,}}", line))
+        shown = re.split(r"\s{2,}", row.strip())[1]
+        if bounds is None:
+            assert shown == "None (off)", name
+        elif isinstance(bounds, Relative):
+            assert shown == f"Relative({bounds.low:g}, {bounds.high:g})", name
+        else:
+            assert shown == f"{bounds[0]:g} .. {bounds[1]:g}", name
+
+
+def test_the_fields_are_the_named_quantities_in_draw_order():
+    fields = tuple(f.name for f in dataclasses.fields(DomainRandomization))
+    assert fields == tuple(QUANTITIES)
 
 
 def test_samples_stay_inside_their_ranges():
@@ -38,7 +57,7 @@ def test_samples_stay_inside_their_ranges():
         p, lab = dr.sample(rng, nominal, lab0)
         assert 0.45 <= p.M <= 1.35
         assert 0.8 <= p.k / nominal.k <= 1.2
-        assert 391.3e3 <= p.Ps <= 491.3e3
+        assert 290e3 <= p.Ps - p.Patm <= 390e3  # supply_kpa_gauge
         assert 0.85 <= p.Cf / nominal.Cf <= 1.15
         assert 283.0 <= p.T <= 308.0
         assert 0.5 <= lab.position_noise_m / lab0.position_noise_m <= 2.0
@@ -65,7 +84,7 @@ def test_draws_follow_the_documented_order_one_uniform_each():
     u = rng.uniform
     assert p.M == u(0.45, 1.35)
     assert p.k == u(0.8, 1.2) * preset().k
-    assert p.Ps == u(391.3e3, 491.3e3)
+    assert p.Ps == u(391.3e3, 491.3e3)  # 290 .. 390 kPa gauge, drawn in Pa absolute
     assert p.Cf == u(0.85, 1.15) * preset().Cf
     assert p.T == u(283.0, 308.0)
     assert lab.position_noise_m == u(0.5, 2.0) * LabConfig.lab().position_noise_m
@@ -78,7 +97,7 @@ def test_a_field_set_to_none_is_neither_drawn_nor_changed():
     p, lab = DomainRandomization.none().sample(rng)
     assert rng.bit_generator.state == before
     assert p == preset() and lab == LabConfig.lab()
-    only_mass = DomainRandomization.none().replace(mass_kg=(1.0, 1.0))
+    only_mass = DomainRandomization.none().replace(payload_kg=(1.0, 1.0))
     p, _ = only_mass.sample(np.random.default_rng(0))
     assert p.M == 1.0 and p.k == preset().k
 
@@ -88,15 +107,35 @@ def test_noise_factors_keep_an_ideal_lab_noise_free():
     assert lab.position_noise_m == 0.0 and lab.pressure_noise_pa == 0.0
 
 
+def test_an_absolute_range_is_in_the_unit_of_its_name():
+    dr = DomainRandomization.none().replace(stiffness_n_per_mm=(7.0, 7.0),
+                                            supply_kpa_gauge=(250.0, 250.0),
+                                            position_noise_um=(2.0, 2.0))
+    p, lab = dr.sample(np.random.default_rng(0))
+    assert p.k == 7000.0 and p.Ps == 250e3 + p.Patm
+    assert lab.position_noise_m == pytest.approx(2e-6, rel=1e-15)
+    values = quantity_values(p, lab)
+    assert values["stiffness_n_per_mm"] == 7.0 and values["supply_kpa_gauge"] == 250.0
+
+
+def test_a_relative_range_follows_the_nominal_plant():
+    dr = DomainRandomization.none().replace(friction_mm_s=Relative(2.0, 2.0),
+                                            supply_kpa_gauge=Relative(0.5, 0.5))
+    nominal = preset("geometry_fixed")  # ten times the reconstructed friction
+    p, _ = dr.sample(np.random.default_rng(0), nominal)
+    assert p.mu == 2.0 * nominal.mu
+    assert p.Ps - p.Patm == pytest.approx(0.5 * (nominal.Ps - nominal.Patm))  # gauge
+
+
 @pytest.mark.parametrize(
     ("field", "value", "match"),
     [
-        ("mass_kg", (1.0, 0.5), "low > high"),
-        ("mass_kg", (-0.1, 0.5), "must be > 0"),
-        ("stiffness_scale", (0.0, 1.0), "must be > 0"),
+        ("payload_kg", (1.0, 0.5), "low > high"),
+        ("stiffness_n_per_mm", Relative(0.0, 1.0), "factors must be > 0"),
         ("temperature_k", (math.nan, 300.0), "finite"),
-        ("supply_pressure_pa", (400e3,), "pair"),
-        ("discharge_scale", "wide", "pair"),
+        ("supply_kpa_gauge", (400.0,), "pair"),
+        ("discharge_coefficient", "wide", "pair"),
+        ("friction_mm_s", Relative("x", 2), "pair"),
     ],
 )
 def test_invalid_ranges_raise_value_error(field, value, match):
@@ -104,18 +143,26 @@ def test_invalid_ranges_raise_value_error(field, value, match):
         DomainRandomization(**{field: value})
 
 
-def test_ranges_reaching_an_impossible_plant_are_refused_up_front():
-    below_atmosphere = DomainRandomization(supply_pressure_pa=(90e3, 441.3e3))
-    with pytest.raises(ValueError, match="supply_pressure_pa = 90000.*Ps"):
-        below_atmosphere.check(preset())
-    with pytest.raises(ValueError, match="impossible plant"):
-        PAMTrackEnv(randomize=below_atmosphere)
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("supply_kpa_gauge", (-20.0, 390.0), "plant at .*supply_kpa_gauge = -20.*Ps"),
+        ("payload_kg", (-0.1, 0.5), "plant at payload_kg = -0.1.*M"),
+        ("position_noise_um", (-1.0, 2.0), "rig at position_noise_um = -1:.*>= 0"),
+    ],
+)
+def test_ranges_reaching_an_impossible_plant_are_refused_up_front(field, value, match):
+    unphysical = DomainRandomization(**{field: value})
+    with pytest.raises(ValueError, match=match):
+        unphysical.check(preset())
+    with pytest.raises(ValueError, match="impossible"):
+        PAMTrackEnv(randomize=unphysical)
 
 
 def test_resolve_randomization_maps_the_env_argument():
     assert resolve_randomization(False, preset()) is None
     assert resolve_randomization(True, preset()) == DomainRandomization()
-    custom = DomainRandomization(mass_kg=(0.5, 0.6))
+    custom = DomainRandomization(payload_kg=(0.5, 0.6))
     assert resolve_randomization(custom, preset()) is custom
     with pytest.raises(ValueError, match="randomize"):
         resolve_randomization(1, preset())

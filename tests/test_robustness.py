@@ -1,6 +1,7 @@
-"""The robustness study (eval.robustness, eval.executors, eval.robustness_cli): paired,
-reproducible samples, the same numbers on every executor, resumable folders, failures
-recorded, statistics, and bad arguments refused in one line."""
+"""The robustness study (pam_gym.eval: studies, cases, executors, study_folder,
+robustness, study_summary, robustness_cli): paired, reproducible samples, the same
+numbers on every executor, resumable folders, failures recorded, statistics, and bad
+arguments refused in one line."""
 
 from __future__ import annotations
 
@@ -15,34 +16,41 @@ import pytest
 
 from pam_gym import controllers
 from pam_gym.errors import SimulationError
-from pam_gym.eval import executors
+from pam_gym.eval import executors, studies, study_folder
 from pam_gym.eval import robustness as rb
 from pam_gym.eval import robustness_cli as rc
+from pam_gym.eval.cases import CASE_COLUMNS, NOMINAL_POINT, Case, _status, run_case
 from pam_gym.eval.robustness_report import write_outputs
 from pam_gym.eval.runner import EpisodeTerminatedError
+from pam_gym.eval.studies import STUDY_RANDOMIZATION, MonteCarloStudy, monte_carlo
+from pam_gym.eval.study_summary import summarize
 from pam_gym.lab import LabConfig
 from pam_gym.params import preset
-from pam_gym.randomization import DomainRandomization
+from pam_gym.quantities import QUANTITIES, quantity_values
+from pam_gym.randomization import DomainRandomization, Relative
 
 
 def _frame(result: rb.StudyResult) -> pd.DataFrame:
     return result.frame.drop(columns=["wall_s"])  # the only column that varies
 
 
-def _small(**kw) -> rb.StudySpec:
+def _small(**kw) -> MonteCarloStudy:
     kw.setdefault("experiments", ["step"])
-    return rb.monte_carlo(kw.pop("controllers", ["pid", "pismc"]), kw.pop("n", 2), **kw)
+    return monte_carlo(kw.pop("controllers", ["pid", "pismc"]), kw.pop("n", 2), **kw)
 
 
 # --- samples --------------------------------------------------------------------------
 def test_sample_i_is_reproducible_from_the_study_seed_and_its_index() -> None:
-    params, lab, noise = rb.draw_sample(7, 3)
-    assert rb.draw_sample(7, 3) == (params, lab, noise)
+    study = _small(seed=7)
+    params, lab, noise = study.plant(3)
+    assert _small(seed=7, n=9).plant(3) == (params, lab, noise)
     rng = np.random.default_rng(np.random.SeedSequence([7, 3]))
-    assert (params, lab) == rb.STUDY_RANDOMIZATION.sample(rng, preset(), LabConfig.lab())
+    assert (params, lab) == STUDY_RANDOMIZATION.sample(rng, preset(), LabConfig.lab())
     assert noise == int(np.random.SeedSequence([7, 3, 1]).generate_state(1)[0])
-    assert rb.draw_sample(7, 4)[0] != params and rb.draw_sample(8, 3)[0] != params
-    assert rb.draw_sample(7, rb.NOMINAL_POINT)[:2] == (preset(), LabConfig.lab())
+    assert study.plant(4)[0] != params and _small(seed=8).plant(3)[0] != params
+    assert study.plant(NOMINAL_POINT)[:2] == (preset(), LabConfig.lab())
+    with pytest.raises(ValueError, match="sample index -2 must be >= 0"):
+        study.plant(-2)
 
 
 def test_every_controller_and_experiment_sees_the_same_sample_whatever_the_study_size() -> None:
@@ -56,7 +64,7 @@ def test_every_controller_and_experiment_sees_the_same_sample_whatever_the_study
 
 def test_study_fields_are_drawn_after_the_training_fields() -> None:
     train_p, train_lab = DomainRandomization().sample(np.random.default_rng(11))
-    study_p, study_lab = rb.STUDY_RANDOMIZATION.sample(np.random.default_rng(11))
+    study_p, study_lab = STUDY_RANDOMIZATION.sample(np.random.default_rng(11))
     for f in ("M", "k", "Ps", "Cf", "T"):
         assert getattr(study_p, f) == getattr(train_p, f)
     assert study_lab.position_noise_m == train_lab.position_noise_m
@@ -68,26 +76,23 @@ def test_study_fields_are_drawn_after_the_training_fields() -> None:
 
 
 def test_an_ideal_rig_stays_ideal_under_the_study_distribution() -> None:
-    spec = _small(fidelity="ideal", n=3)
-    for c in spec.cases():
+    study = _small(fidelity="ideal", n=3)
+    for c in study.cases():
         assert c.lab == LabConfig.ideal()
 
 
 def test_the_documented_table_is_the_distribution_in_the_code() -> None:
-    doc = rb.__doc__
-    nominal = rb.parameter_values(preset(), LabConfig.lab())
-    for field, bounds in rb.STUDY_RANDOMIZATION.ranges().items():
-        name = rb.DISTRIBUTION_PARAMETER[field]
-        row = next(line for line in doc.splitlines() if line.startswith(f"``{name}``"))
+    nominal = quantity_values(preset(), LabConfig.lab())
+    for name, bounds in STUDY_RANDOMIZATION.ranges().items():
+        row = next(line for line in studies.__doc__.splitlines()
+                   if re.match(rf"``{name}``\s{{2,}}", line))
         cells = re.split(r"\s{2,}", row.strip())
         numbers = [float(v) for v in re.findall(r"\d+(?:\.\d+)?", cells[2])]
-        if field.endswith("_scale"):
-            assert numbers == list(bounds), (name, cells[2])
+        if isinstance(bounds, Relative):
+            assert cells[2].startswith("x"), (name, cells[2])
+            assert numbers == [bounds.low, bounds.high], (name, cells[2])
         else:
-            p = rb.PARAMETERS[name]
-            shown = [b / p.to_si - (preset().Patm / p.to_si if p.gauge else 0.0)
-                     for b in bounds]
-            assert numbers == pytest.approx(shown), (name, cells[2])
+            assert numbers == list(bounds), (name, cells[2])
         assert float(re.findall(r"\d+(?:\.\d+)?", cells[1])[0]) == pytest.approx(
             nominal[name], rel=2e-3), name
 
@@ -103,7 +108,7 @@ def test_a_small_study_has_every_case_ok(inline_result) -> None:
     assert len(f) == 2 * 3 and inline_result.complete and inline_result.n_computed == 6
     assert (f["status"] == "ok").all()
     assert f["ss_error_mm"].notna().all()
-    assert list(f.columns) == list(rb.CASE_COLUMNS)
+    assert list(f.columns) == list(CASE_COLUMNS)
 
 
 def test_two_local_worker_processes_give_the_same_numbers(inline_result, tmp_path) -> None:
@@ -141,7 +146,7 @@ def test_a_different_study_in_the_same_folder_is_refused(inline_result) -> None:
     with pytest.raises(ValueError, match="holds a different study.*differ in: seed"):
         rb.run_study(_small(seed=1), inline_result.out, workers=1)
     with pytest.raises(ValueError, match="differ in: distribution"):
-        rb.run_study(_small(distribution=rb.STUDY_RANDOMIZATION.replace(mass_kg=(1, 2))),
+        rb.run_study(_small(distribution=STUDY_RANDOMIZATION.replace(payload_kg=(1, 2))),
                      inline_result.out, workers=1)
 
 
@@ -177,31 +182,32 @@ def test_controllers():
 
 def test_a_case_that_raises_is_recorded_and_the_others_complete(test_controllers,
                                                                 tmp_path) -> None:
-    spec = _small(controllers=["raises_test", "pid"], fidelity="ideal")
-    result = rb.run_study(spec, tmp_path, workers=1)
+    study = _small(controllers=["raises_test", "pid"], fidelity="ideal")
+    result = rb.run_study(study, tmp_path, workers=1)
     f = result.frame
     bad, good = f[f["controller"] == "raises_test"], f[f["controller"] == "pid"]
     assert (bad["status"] == "error").all() and len(bad) == 3
     assert bad["error"].str.contains("RuntimeError: controller bug at step 50").all()
     assert bad["ss_error_mm"].isna().all()
     assert (good["status"] == "ok").all() and len(good) == 3
-    s = rb.summarize(f).set_index("controller")
+    s = summarize(f).set_index("controller")
     assert s.loc["raises_test", "failure_rate"] == 1.0 and s.loc["pid", "failure_rate"] == 0
 
 
 def test_a_plant_driven_out_of_its_range_is_terminated(test_controllers) -> None:
     soft = preset().replace(k=2000.0, Ps=600e3)  # its workspace reaches past 60 mm
-    row = rb.run_case(rb.Case("fill_test", "step", 0, soft, LabConfig.ideal(), 0))
+    row = run_case(Case("fill_test", "step", 0, soft, LabConfig.ideal(), 0))
     assert row["status"] == "terminated", row["error"]
     assert "left its physical range" in row["error"]
-    assert row["stiffness_n_per_mm"] == 2.0 and row["supply_kpa"] == pytest.approx(498.7)
+    assert row["stiffness_n_per_mm"] == 2.0
+    assert row["supply_kpa_gauge"] == pytest.approx(498.7)
 
 
 def test_failures_are_classified() -> None:
-    assert rb._classify(SimulationError("non-finite")) == "diverged"
-    assert rb._classify(EpisodeTerminatedError("left the range at t = 1 s")) == "terminated"
-    assert rb._classify(RuntimeError("the env terminated the episode at t = 1 s")) == "error"
-    assert rb._classify(ValueError("bad gain")) == "error"
+    assert _status(SimulationError("non-finite")) == "diverged"
+    assert _status(EpisodeTerminatedError("left the range at t = 1 s")) == "terminated"
+    assert _status(RuntimeError("the env terminated the episode at t = 1 s")) == "error"
+    assert _status(ValueError("bad gain")) == "error"
 
 
 # --- statistics -----------------------------------------------------------------------
@@ -213,7 +219,7 @@ def test_summary_statistics_on_a_hand_made_frame() -> None:
              ("b", "step", 1, "error", math.nan, math.nan)]
     frame = pd.DataFrame(rows, columns=["controller", "experiment", "point", "status",
                                         "ss_error_mm", "max_error_mm"])
-    s = rb.summarize(frame).set_index("controller")
+    s = summarize(frame).set_index("controller")
     a = s.loc["a"]
     assert (a["n"], a["n_ok"], a["n_terminated"], a["failure_rate"]) == (5, 4, 1, 0.2)
     assert a["ss_error_mm_nominal"] == 0.5  # the nominal plant is not a sample
@@ -228,9 +234,9 @@ def test_summary_statistics_on_a_hand_made_frame() -> None:
 
 # --- sweeps ---------------------------------------------------------------------------
 def test_a_sweep_varies_one_parameter_and_keeps_the_rest_nominal(tmp_path) -> None:
-    spec = rb.sweep(["pid"], "payload_kg=0.45:1.35:3", experiments=["step"],
-                    fidelity="ideal")
-    result = rb.run_study(spec, tmp_path, workers=1)
+    study = studies.sweep(["pid"], "payload_kg=0.45:1.35:3", experiments=["step"],
+                         fidelity="ideal")
+    result = rb.run_study(study, tmp_path, workers=1)
     f = result.frame
     assert f["payload_kg"].tolist() == pytest.approx([0.45, 0.9, 1.35])
     assert (f["stiffness_n_per_mm"] == 9.5).all() and (f["status"] == "ok").all()
@@ -241,12 +247,38 @@ def test_a_sweep_varies_one_parameter_and_keeps_the_rest_nominal(tmp_path) -> No
     assert "Sweep of payload_kg" in (tmp_path / "report.md").read_text()
 
 
+@pytest.mark.parametrize("name", list(QUANTITIES))
+def test_every_sweep_quantity_sets_the_value_its_column_reads(name) -> None:
+    study = studies.sweep(["pid"], f"{name}=1:5:3", experiments=["step"])
+    for point, value in zip(study.points, [1.0, 3.0, 5.0], strict=True):
+        params, lab, _ = study.plant(point)
+        assert quantity_values(params, lab)[name] == pytest.approx(value, rel=1e-12)
+        others = {k: v for k, v in quantity_values(params, lab).items() if k != name}
+        nominal = quantity_values(preset(), LabConfig.lab())
+        assert others == {k: v for k, v in nominal.items() if k != name}
+    assert study.point_label(1) == f"{name} = 3"
+
+
+def test_a_supply_sweep_is_in_kpa_above_atmosphere() -> None:
+    study = studies.sweep(["pid"], "supply_kpa_gauge=200:400:3", experiments=["step"])
+    assert study.plant(0)[0].Ps == 200e3 + preset().Patm
+
+
+def test_study_json_names_the_kind_and_the_relative_ranges(inline_result) -> None:
+    meta = json.loads((inline_result.out / "study.json").read_text())
+    settings = meta["settings"]
+    assert settings["kind"] == "monte_carlo"
+    assert settings["distribution"]["payload_kg"] == [0.45, 1.35]
+    assert settings["distribution"]["stiffness_n_per_mm"] == {"relative": [0.8, 1.2]}
+    assert meta["fingerprint"] == inline_result.study.fingerprint()
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [
         ("payload_kg", "must read NAME=LO:HI:N"),
         ("payload_kg=1:2", "must read NAME=LO:HI:N"),
-        ("mass=1:2:3", "unknown sweep parameter 'mass'; valid: payload_kg, stiffness"),
+        ("mass=1:2:3", "unknown sweep quantity 'mass'; valid: payload_kg, stiffness"),
         ("payload_kg=a:2:3", "must be numbers"),
         ("payload_kg=1:2:1", "must be >= 2"),
         ("payload_kg=2:1:3", "must be below HI"),
@@ -255,7 +287,7 @@ def test_a_sweep_varies_one_parameter_and_keeps_the_rest_nominal(tmp_path) -> No
 )
 def test_a_bad_sweep_is_refused_in_one_line(text, match) -> None:
     with pytest.raises(ValueError, match=match) as info:
-        rb.sweep(["pid"], text)
+        studies.sweep(["pid"], text)
     assert "\n" not in str(info.value)
 
 
@@ -297,11 +329,11 @@ def test_the_cli_runs_a_study_and_resumes_it(tmp_path, capsys) -> None:
     [
         (["--robustness", "0"], "number of samples .* must be an integer >= 1"),
         (["--sweep", "payload_kg:1:2"], "must read NAME=LO:HI:N"),
-        (["--sweep", "volume=1:2:3"], "unknown sweep parameter 'volume'; valid: payload_kg"),
+        (["--sweep", "volume=1:2:3"], "unknown sweep quantity 'volume'; valid: payload_kg"),
         (["--robustness", "2", "--workers", "0"], "--workers 0: must be >= 1"),
         (["--robustness", "2", "--executor", "spark"], "unknown executor 'spark'"),
         (["--robustness", "2", "--address", "auto"], "is for --executor ray"),
-        (["--robustness", "2", "--sweep", "cf=0.5:0.6:2"], "two studies"),
+        (["--robustness", "2", "--sweep", "discharge_coefficient=0.5:0.6:2"], "two studies"),
         (["--robustness", "2", "--max-cases", "0"], "--max-cases 0: must be >= 1"),
     ],
 )
@@ -336,7 +368,8 @@ def test_resuming_after_the_code_changed_warns(inline_result, tmp_path) -> None:
     warned = []
     result = rb.run_study(_small(), tmp_path, workers=1, on_warning=warned.append)
     assert result.complete and len(warned) == 1
-    assert "code changed since the study" in warned[0] and rb.code_fingerprint() in warned[0]
+    assert "code changed since the study" in warned[0]
+    assert study_folder.code_fingerprint() in warned[0]
 
 
 def test_an_unwritable_out_folder_exits_2(tmp_path, capsys) -> None:

@@ -1,0 +1,436 @@
+"""What a robustness study computes: a set of plants ("points"), each run by every
+controller on every experiment.
+
+Two kinds, two small classes on one base (:class:`Study`); a point is the only thing
+they define differently (:meth:`Study.plant`):
+
+- :class:`MonteCarloStudy` (build it with :func:`monte_carlo`): ``n`` plants drawn from
+  :data:`STUDY_RANDOMIZATION` (a :class:`pam_gym.randomization.DomainRandomization`, the
+  sampler ``randomize=True`` uses too). The SAME sample ``i`` is applied to every
+  controller and experiment (a paired comparison), and each controller keeps its
+  nominal tuning: the plant changes, the controller is not told (the SMC's model stays
+  the nominal ``reconstructed`` plant). Every study also runs the nominal plant once
+  (point :data:`pam_gym.eval.cases.NOMINAL_POINT` = -1), for reference; it is not part
+  of the statistics.
+- :class:`SweepStudy` (:func:`sweep`): one quantity of
+  :data:`pam_gym.quantities.QUANTITIES` on a grid (``payload_kg=0.45:3.0:12`` = 12
+  points from 0.45 to 3.0 kg), everything else nominal.
+
+The Monte Carlo distribution (all uniform; nominal: the ``reconstructed`` plant in the
+``lab`` rig; the robustness page of the documentation, ``docs/robustness.md``, discusses
+the choices):
+
+=========================  =============  ================  ==================================
+quantity                   nominal        range             why
+=========================  =============  ================  ==================================
+``payload_kg``             0.45 kg        0.45 .. 1.35 kg   the rig's moving mass is the
+                                                            lightest load; the same muscle
+                                                            lifting up to 3x
+``stiffness_n_per_mm``     9.5 N/mm       x0.8 .. x1.2      k is a fit of a DMSP-20 force map
+                                                            scaled to this length, not a
+                                                            measurement
+``supply_kpa_gauge``       340 kPa        290 .. 390 kPa    a regulated shop supply drifts
+                                                            +-50 kPa under load
+``discharge_coefficient``  0.5898         x0.85 .. x1.15    a chosen value, not a
+                                                            measurement; valve-to-valve
+                                                            spread, wear
+``temperature_k``          293.15 K       283 .. 308 K      10 .. 35 degC lab air
+``position_noise_um``      3.5 um         x0.5 .. x2        calibrated indirectly (on the
+                                                            paper's Table 4); wiring varies
+``pressure_noise_pa``      300 Pa         x0.5 .. x2        "a few tenths of a kPa"
+``damping_n_s_per_mm``     1.31 N s/mm    x0.5 .. x2        only its order of magnitude is
+                                                            known
+``friction_mm_s``          1.51 mm s      x0.5 .. x2        a chosen value, not a measurement
+``valve_bandwidth_hz``     109 Hz         60 .. 150 Hz      109 Hz is the datasheet's
+                                                            small-signal figure; full strokes
+                                                            are slower, other valves faster
+``position_quantum_um``    9.69 um        x0.5 .. x2        15- to 17-bit effective resolution
+``pressure_quantum_pa``    47.7 Pa        x0.5 .. x2        the same
+=========================  =============  ================  ==================================
+
+"x" ranges are :class:`pam_gym.randomization.Relative`: factors on the nominal value. A
+lab element that the nominal rig switches off (fidelity ``ideal``) stays off. A stiffer
+plant (more damping or friction, less mass) takes more integration sub-steps and runs
+slower.
+
+Seeds. Sample ``i`` of a study with seed ``s`` draws its plant and lab from
+``numpy.random.default_rng(numpy.random.SeedSequence([s, i]))``
+(``DomainRandomization.sample``, the table's draw order) and seeds the env's sensor noise
+with ``env.reset(seed=noise_seed)``, ``noise_seed`` the first 32-bit word of
+``SeedSequence([s, i, 1]).generate_state(1)``. The nominal case and every sweep point use
+``SeedSequence([s, 0, 2])`` for the noise: one noise realisation along a sweep, so the
+curve shows the quantity, not the noise. :meth:`Study.plant` gives a point's plant, lab
+and noise seed from the study's settings alone: sample ``i`` is the same plant whatever
+``n``, so a 50-sample study grows into a 200-sample one (the fingerprint,
+:meth:`Study.fingerprint`, leaves out ``n`` and the controllers and experiments).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from pam_gym.eval.cases import NOMINAL_POINT, Case
+from pam_gym.eval.suite import validate
+from pam_gym.lab import LabConfig, resolve_fidelity
+from pam_gym.params import PAMParams
+from pam_gym.quantities import QUANTITIES
+from pam_gym.randomization import DomainRandomization, Relative
+
+__all__ = [
+    "MonteCarloStudy",
+    "STUDY_RANDOMIZATION",
+    "Study",
+    "SweepGrid",
+    "SweepStudy",
+    "monte_carlo",
+    "parse_sweep",
+    "sweep",
+]
+
+STUDY_RANDOMIZATION = DomainRandomization(
+    payload_kg=(0.45, 1.35),
+    stiffness_n_per_mm=Relative(0.8, 1.2),
+    supply_kpa_gauge=(290.0, 390.0),
+    discharge_coefficient=Relative(0.85, 1.15),
+    temperature_k=(283.0, 308.0),
+    position_noise_um=Relative(0.5, 2.0),
+    pressure_noise_pa=Relative(0.5, 2.0),
+    damping_n_s_per_mm=Relative(0.5, 2.0),
+    friction_mm_s=Relative(0.5, 2.0),
+    valve_bandwidth_hz=(60.0, 150.0),
+    position_quantum_um=Relative(0.5, 2.0),
+    pressure_quantum_pa=Relative(0.5, 2.0),
+)
+"""The Monte Carlo study's distribution (module table)."""
+
+_FORMAT_VERSION = 2  # of study.json / cases.jsonl; part of the fingerprint
+
+
+def _noise_seed(*entropy: int) -> int:
+    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class Study(ABC):
+    """What a study computes: its points (plants), controllers and experiments.
+
+    :param controllers: controller names
+    :param experiments: experiment ids
+    :param seed: study seed
+    :param params: nominal plant
+    :param lab: nominal rig
+    :param fidelity: label of the rig (``lab``, ``ideal`` or ``custom``)
+    :param control_hz: control rate, Hz
+    :param controller_overrides: controller name -> overrides for ``controllers.make``
+    """
+
+    kind: ClassVar[str]
+    """The study's kind in ``study.json``."""
+
+    controllers: tuple[str, ...]
+    experiments: tuple[str, ...]
+    seed: int
+    params: PAMParams
+    lab: LabConfig
+    fidelity: str
+    control_hz: float
+    controller_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    @property
+    @abstractmethod
+    def points(self) -> list[int]:
+        """Point indices in run order."""
+
+    @abstractmethod
+    def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
+        """(plant, lab, noise seed) of a point (module docs, "Seeds")."""
+
+    @abstractmethod
+    def point_label(self, point: int) -> str:
+        """A point as a reader names it: ``#3`` (a sample), ``payload_kg = 0.9``."""
+
+    @property
+    @abstractmethod
+    def title(self) -> str:
+        """The study's title in its report."""
+
+    @abstractmethod
+    def _definition(self) -> dict[str, Any]:
+        """The settings that define the points (JSON-able)."""
+
+    @abstractmethod
+    def _what(self) -> str:
+        """The first part of :meth:`describe`."""
+
+    def cases(self) -> list[Case]:
+        """Every case, ordered point by point (a partial study holds whole, paired points)."""
+        out = []
+        for point in self.points:
+            params, lab, noise = self.plant(point)
+            for exp in self.experiments:
+                for ctrl in self.controllers:
+                    ov = tuple(sorted(dict(self.controller_overrides.get(ctrl, {})).items()))
+                    out.append(Case(ctrl, exp, point, params, lab, noise, self.control_hz, ov))
+        return out
+
+    def settings(self) -> dict[str, Any]:
+        """What defines the cases (JSON-able); the fingerprint hashes it."""
+        return {
+            "format": _FORMAT_VERSION,
+            "kind": self.kind,
+            "seed": self.seed,
+            "params": {k: float(v) for k, v in dataclasses.asdict(self.params).items()},
+            "lab": {k: float(v) for k, v in dataclasses.asdict(self.lab).items()},
+            "control_hz": float(self.control_hz),
+            "controller_overrides": {c: {k: repr(v) for k, v in sorted(dict(o).items())}
+                                     for c, o in sorted(self.controller_overrides.items())},
+            **self._definition(),
+        }
+
+    def fingerprint(self) -> str:
+        """16 hex digits of the SHA-256 of :meth:`settings`."""
+        text = json.dumps(self.settings(), sort_keys=True, allow_nan=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def describe(self) -> str:
+        """One line: what the study is."""
+        return (f"{self._what()}; {', '.join(self.controllers)} on "
+                f"{', '.join(self.experiments)}; {self.fidelity} rig, seed {self.seed}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MonteCarloStudy(Study):
+    """``n`` plants drawn from ``distribution``, plus the nominal one (module docs).
+
+    :param n: number of samples
+    :param distribution: what sample ``i`` draws from
+    """
+
+    kind: ClassVar[str] = "monte_carlo"
+    n: int
+    distribution: DomainRandomization
+
+    @property
+    def points(self) -> list[int]:
+        """The nominal plant first, then samples 0 .. n-1."""
+        return [NOMINAL_POINT, *range(self.n)]
+
+    def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
+        if point == NOMINAL_POINT:
+            return self.params, self.lab, _noise_seed(self.seed, 0, 2)
+        if point < 0:
+            raise ValueError(f"sample index {point} must be >= 0 (or {NOMINAL_POINT}: the "
+                             "nominal plant)")
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, point]))
+        params, lab = self.distribution.sample(rng, self.params, self.lab)
+        return params, lab, _noise_seed(self.seed, point, 1)
+
+    def point_label(self, point: int) -> str:
+        return "nominal" if point == NOMINAL_POINT else f"#{point}"
+
+    @property
+    def title(self) -> str:
+        return "Robustness study"
+
+    def _definition(self) -> dict[str, Any]:
+        def encode(r: Any) -> Any:
+            if isinstance(r, Relative):
+                return {"relative": [r.low, r.high]}
+            return None if r is None else list(r)
+
+        return {"distribution": {k: encode(r) for k, r in self.distribution.ranges().items()}}
+
+    def _what(self) -> str:
+        return f"Monte Carlo, {self.n} sampled plants + nominal"
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """A one-quantity grid: ``n`` points from ``low`` to ``high`` (``numpy.linspace``).
+
+    :param name: a key of :data:`pam_gym.quantities.QUANTITIES`
+    :param low: first value, in the quantity's unit
+    :param high: last value
+    :param n: number of points (>= 2)
+    """
+
+    name: str
+    low: float
+    high: float
+    n: int
+
+    @property
+    def values(self) -> list[float]:
+        """The grid, in the quantity's unit."""
+        return [float(v) for v in np.linspace(self.low, self.high, self.n)]
+
+    def __str__(self) -> str:
+        return f"{self.name}={self.low:g}:{self.high:g}:{self.n}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepStudy(Study):
+    """One quantity on a grid, everything else nominal (module docs).
+
+    :param grid: the quantity and its values
+    """
+
+    kind: ClassVar[str] = "sweep"
+    grid: SweepGrid
+
+    @property
+    def points(self) -> list[int]:
+        """Grid indices 0 .. n-1."""
+        return list(range(self.grid.n))
+
+    def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
+        params, lab = QUANTITIES[self.grid.name].apply(self.params, self.lab,
+                                                       self.grid.values[point])
+        return params, lab, _noise_seed(self.seed, 0, 2)
+
+    def point_label(self, point: int) -> str:
+        return f"{self.grid.name} = {self.grid.values[point]:.4g}"
+
+    @property
+    def title(self) -> str:
+        return f"Sweep of {self.grid.name}"
+
+    def _definition(self) -> dict[str, Any]:
+        return {"sweep": {"name": self.grid.name, "values": self.grid.values}}
+
+    def _what(self) -> str:
+        return f"sweep {self.grid}"
+
+
+def parse_sweep(text: str) -> SweepGrid:
+    """``"NAME=LO:HI:N"`` -> :class:`SweepGrid`.
+
+    :raises ValueError: malformed text, an unknown name (the valid ones are listed),
+        N < 2, LO >= HI or non-finite bounds
+    """
+    example = "e.g. payload_kg=0.45:3.0:12"
+    name, sep, grid = str(text).partition("=")
+    parts = grid.split(":")
+    if not sep or len(parts) != 3:
+        raise ValueError(f"--sweep {text!r} must read NAME=LO:HI:N, {example}")
+    name = name.strip()
+    _check_name(name)
+    try:
+        low, high = float(parts[0]), float(parts[1])
+        n = int(parts[2])
+    except ValueError:
+        raise ValueError(f"--sweep {text!r}: LO and HI must be numbers and N an integer, "
+                         f"{example}") from None
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise ValueError(f"--sweep {text!r}: LO and HI must be finite")
+    if n < 2:
+        raise ValueError(f"--sweep {text!r}: N = {n} must be >= 2 (the number of points)")
+    if not low < high:
+        raise ValueError(f"--sweep {text!r}: LO = {low:g} must be below HI = {high:g}")
+    return SweepGrid(name, low, high, n)
+
+
+def _check_name(name: str) -> None:
+    if name not in QUANTITIES:
+        raise ValueError(f"unknown sweep quantity {name!r}; valid: {', '.join(QUANTITIES)}")
+
+
+def _common(controllers, experiments, fidelity, params, control_hz, seed,
+            overrides) -> dict[str, Any]:
+    """The validated fields every study has, as :class:`Study` keywords."""
+    ctrl_list = [controllers] if isinstance(controllers, str) else list(controllers)
+    if any(not isinstance(c, str) for c in ctrl_list):
+        raise ValueError("a study's controllers must be registered names (each case is "
+                         "rebuilt by name in its worker); register a factory with "
+                         "controllers.register")
+    ctrls, exps, plant = validate(ctrl_list, experiments, 1, fidelity, params, control_hz)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"study seed = {seed!r} must be an integer >= 0")
+    unknown = sorted(set(overrides or {}) - set(ctrls))
+    if unknown:
+        raise ValueError(f"controller overrides for {', '.join(unknown)}, which the study "
+                         f"does not run ({', '.join(ctrls)})")
+    return {"controllers": tuple(ctrls), "experiments": tuple(e.id for e in exps),
+            "seed": int(seed), "params": plant, "lab": resolve_fidelity(fidelity),
+            "fidelity": fidelity if isinstance(fidelity, str) else "custom",
+            "control_hz": float(control_hz),
+            "controller_overrides": {k: dict(v) for k, v in (overrides or {}).items()}}
+
+
+def monte_carlo(
+    controllers: Sequence[str] | str,
+    n: int,
+    *,
+    experiments: Sequence[str] | None = None,
+    seed: int = 0,
+    distribution: DomainRandomization | None = None,
+    fidelity: str | LabConfig = "lab",
+    params: str | Mapping[str, float] | PAMParams | None = None,
+    control_hz: float = 1000.0,
+    controller_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> MonteCarloStudy:
+    """A Monte Carlo study of ``n`` sampled plants (module docs).
+
+    :param controllers: registered controller names
+    :param n: number of samples (>= 1)
+    :param experiments: experiment ids; None: all five
+    :param seed: study seed (>= 0)
+    :param distribution: default :data:`STUDY_RANDOMIZATION`; lab elements the nominal
+        rig switches off (0, or an infinite bandwidth) are not randomised
+    :param fidelity: nominal rig: ``"lab"``, ``"ideal"`` or a LabConfig
+    :param params: nominal plant (preset, overrides or PAMParams; None ``reconstructed``)
+    :param control_hz: control rate, Hz
+    :param controller_overrides: name -> keyword overrides for ``controllers.make``
+    :raises ValueError: bad arguments, or a distribution that reaches an impossible plant
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"the number of samples (--robustness) = {n!r} must be an "
+                         "integer >= 1")
+    common = _common(controllers, experiments, fidelity, params, control_hz, seed,
+                     controller_overrides)
+    lab = common["lab"]
+    dist = STUDY_RANDOMIZATION if distribution is None else distribution
+    off = [q.name for q in QUANTITIES.values()
+           if q.target == "lab" and getattr(lab, q.field) in (0.0, math.inf)]
+    dist = dist.replace(**dict.fromkeys(off))
+    dist.check(common["params"])
+    return MonteCarloStudy(n=int(n), distribution=dist, **common)
+
+
+def sweep(
+    controllers: Sequence[str] | str,
+    grid: str | SweepGrid,
+    *,
+    experiments: Sequence[str] | None = None,
+    seed: int = 0,
+    fidelity: str | LabConfig = "lab",
+    params: str | Mapping[str, float] | PAMParams | None = None,
+    control_hz: float = 1000.0,
+    controller_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> SweepStudy:
+    """A one-quantity sweep, everything else nominal (module docs).
+
+    :param grid: ``"NAME=LO:HI:N"`` or a :class:`SweepGrid`; NAME a key of
+        :data:`pam_gym.quantities.QUANTITIES`, LO and HI in its unit
+    :raises ValueError: bad arguments, or a grid point that is not a valid plant or rig
+    """
+    g = parse_sweep(grid) if isinstance(grid, str) else grid
+    _check_name(g.name)
+    common = _common(controllers, experiments, fidelity, params, control_hz, seed,
+                     controller_overrides)
+    for v in g.values:
+        try:
+            QUANTITIES[g.name].apply(common["params"], common["lab"], v)
+        except ValueError as err:
+            raise ValueError(f"--sweep {g}: {g.name} = {v:g} is not possible: "
+                             f"{' '.join(str(err).split())}") from None
+    return SweepStudy(grid=g, **common)
