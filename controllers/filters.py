@@ -88,11 +88,6 @@ class LowPass:
         self._u = u
         return self._y
 
-    @property
-    def value(self) -> float:
-        """The last output."""
-        return self._y
-
 
 class BackwardDifference:
     """Derivative estimate ``d_k = (u_k - u_{k-1}) / dt`` (unit of u per second).
@@ -158,9 +153,4 @@ class Integrator:
         """Integrate one sample (unless ``hold``) and return the integral."""
         if not hold:
             self._y = self.peek(u)
-        return self._y
-
-    @property
-    def value(self) -> float:
-        """The current integral."""
         return self._y

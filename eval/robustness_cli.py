@@ -109,9 +109,9 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     try:
         overrides: dict[str, Any] = {}
         if getattr(args, "model", None):
-            from pam_gym.eval.cli import _model_overrides  # exits 2 itself on a bad --model
+            from pam_gym.cli_args import model_overrides  # exits 2 itself on a bad --model
 
-            overrides = _model_overrides(args.model, args.controller or [])
+            overrides = model_overrides(args)
             # absolute: Ray workers need not start in this directory
             overrides = {c: {k: os.path.abspath(v) if k == "model_path" else v
                              for k, v in o.items()} for c, o in overrides.items()}

@@ -87,11 +87,6 @@ class LabConfig:
         """A copy with some elements changed (validated)."""
         return dataclasses.replace(self, **changes)
 
-    @property
-    def is_ideal(self) -> bool:
-        """True when every element is off."""
-        return self == LabConfig.ideal()
-
 
 FIDELITIES: tuple[str, ...] = ("lab", "ideal")
 

@@ -78,11 +78,6 @@ class PAMParams:
         g = self.gamma
         return (2.0 / (g + 1.0)) ** (g / (g - 1.0))
 
-    @property
-    def supply_gauge_pa(self) -> float:
-        """Supply pressure above atmosphere, Pa."""
-        return self.Ps - self.Patm
-
     def replace(self, **overrides: float) -> PAMParams:
         """Return a copy with some fields changed (validated); unknown names are refused.
 

@@ -198,7 +198,8 @@ def test_integrator_integrates_clamps_and_holds() -> None:
     got = [integ.step(2.0) for _ in range(5)]
     np.testing.assert_allclose(got, [0.002, 0.004, 0.005, 0.005, 0.005])
     assert integ.step(-1.0, hold=True) == 0.005
-    assert integ.peek(-1.0) == pytest.approx(0.004) and integ.value == 0.005
+    assert integ.peek(-1.0) == pytest.approx(0.004)
+    assert integ.step(0.0, hold=True) == 0.005  # peek took no step
 
 
 # --- PISMC by hand -------------------------------------------------------------------
@@ -252,7 +253,7 @@ def test_pismc_anti_windup_holds_the_pi_integral_while_saturated() -> None:
     for _ in range(50):  # 10 mm below the reference: u_smc ~ +1e4 m/s^3, u clips at 2.5 V
         a = ctrl.act(_obs(10e-3, 50e3, 20e-3))
         assert a[0] == 1.0
-    assert ctrl._pi.value == 0.0
+    assert ctrl._pi.step(0.0, hold=True) == 0.0  # the PI integral never moved
 
 
 def test_unsquared_ablation_differs_from_pismc() -> None:
