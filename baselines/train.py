@@ -25,17 +25,25 @@ file                    content
 ``evaluations.csv``     held-out evaluation: timesteps, wall_s, mean_return,
                         mean_abs_error_mm, max_error_mm
 ``progress.csv``        SB3's training log (``log.txt`` the same as text)
-``checkpoints/``        ``model_<n>_steps.zip`` every ``--checkpoint-freq`` steps
+``checkpoints/``        ``model_<n>_steps.zip`` every ``--checkpoint-freq`` steps (with
+                        ``model_vecnormalize_<n>_steps.pkl``); on Ctrl-C
+                        ``model_interrupted_<n>_steps.zip`` (with
+                        ``model_interrupted_vecnormalize_<n>_steps.pkl``)
 ``tensorboard/``        with ``--tensorboard``
 ======================  ==============================================================
 
-Exit status: 0 done; 2 bad arguments (one line on stderr, nothing run); 130 interrupted
-(Ctrl-C): the current model is saved as a checkpoint and its path printed.
+Every model zip here scores with ``pam-eval --controller <algo> --model <zip or run
+folder>`` (the names are :mod:`pam_gym.baselines.files`'s, which finds the statistics
+and the rate beside each zip).
+
+Needs the ``rl`` extra (``pip install "pam-gym[rl]"``); without it pam-train stops with
+that command before it writes anything. Exit status: 0 done; 2 bad arguments or a
+missing extra (one line on stderr, nothing run); 130 interrupted (Ctrl-C): the current
+model is saved as a checkpoint and the command that scores it printed.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -47,7 +55,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
@@ -59,51 +67,45 @@ from pam_gym.baselines.config import (
     algo_arguments,
     load_config,
 )
+from pam_gym.baselines.files import (
+    BEST_MODEL,
+    BEST_VECNORMALIZE,
+    CHECKPOINTS,
+    CONFIG,
+    FINAL_MODEL,
+    MODEL_CARD,
+    VECNORMALIZE,
+    interrupted_checkpoint,
+    stats_path_for,
+)
+from pam_gym.cli_args import ArgumentParser, check_writable_folder, fail, int_at_least
+from pam_gym.extras import MissingExtraError, require_extra
 
 __all__ = ["HELD_OUT_SEED", "RunResult", "held_out_scores", "main", "train"]
 
 PROG = "pam-train"
 #: First env seed of the held-out evaluation references (training seeds stay below it).
 HELD_OUT_SEED = 10_000
-MODEL_CARD = "model_card.json"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _int(minimum: int):  # noqa: ANN202
-    def parse(text: str) -> int:
-        try:
-            value = int(float(text)) if "e" in text.lower() else int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-
-    return parse
-
-
-def _parser() -> _Parser:
-    p = _Parser(prog=PROG, description="Train an SB3 agent on PAM-Track-v0 (random "
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description="Train an SB3 agent on PAM-Track-v0 (random "
                 "references, lab fidelity) and save it with its model card.")
     p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
-    p.add_argument("--timesteps", type=_int(1), default=None, metavar="N",
+    p.add_argument("--timesteps", type=int_at_least(1), default=None, metavar="N",
                    help="env steps to train (default: n_timesteps of the config)")
-    p.add_argument("--seed", type=_int(0), default=0, metavar="S",
+    p.add_argument("--seed", type=int_at_least(0), default=0, metavar="S",
                    help="seeds torch, numpy, the algorithm and the training envs (default 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="run directory")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.add_argument("--config", metavar="YAML",
                    help="hyperparameter file in rl-zoo3 format (default "
                    "baselines/hyperparams/<algo>.yml)")
-    p.add_argument("--eval-freq", type=_int(0), default=20_000, metavar="N",
+    p.add_argument("--eval-freq", type=int_at_least(0), default=20_000, metavar="N",
                    help="held-out evaluation every N env steps (0: off; default 20000)")
-    p.add_argument("--eval-episodes", type=_int(1), default=5, metavar="K",
+    p.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="K",
                    help="number of held-out random references (default 5)")
-    p.add_argument("--checkpoint-freq", type=_int(1), default=50_000, metavar="N",
+    p.add_argument("--checkpoint-freq", type=int_at_least(1), default=50_000, metavar="N",
                    help="checkpoint every N env steps (default 50000)")
     p.add_argument("--tensorboard", action="store_true", help="also log to DIR/tensorboard")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -210,9 +212,9 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
             if s["mean_return"] > self.best:
                 self.best = s["mean_return"]
                 self.best_at = self.num_timesteps
-                self.model.save(out / "best_model.zip")
+                self.model.save(out / BEST_MODEL)
                 if norm is not None:
-                    norm.save(str(out / "best_vecnormalize.pkl"))
+                    norm.save(str(out / BEST_VECNORMALIZE))
 
         def _on_step(self) -> bool:
             if eval_freq > 0 and self.num_timesteps >= self.next_at:
@@ -254,7 +256,7 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
     held = HeldOutEval()
     cbs: list[Any] = [
         CheckpointCallback(save_freq=max(checkpoint_freq // cfg.n_envs, 1),
-                           save_path=str(out / "checkpoints"), name_prefix="model",
+                           save_path=str(out / CHECKPOINTS), name_prefix="model",
                            save_vecnormalize=cfg.normalize is not None),
         held,
     ]
@@ -297,10 +299,14 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     :param tensorboard: also log to ``out/tensorboard``.
     :param progress: show a tqdm bar. :param force: overwrite a non-empty ``out``.
     :param command: the command line, for the model card.
-    :raises ConfigError: bad algorithm, config, budget, seed, or a non-empty ``out``.
+    :raises MissingExtraError: the ``rl`` extra (stable-baselines3, torch) is missing;
+        the message is the install command (an ``ImportError``).
+    :raises ConfigError: bad algorithm, config, budget, seed, a non-empty ``out`` or one
+        that cannot be written.
     :raises KeyboardInterrupt: after saving the current model as a checkpoint (the
         exception's ``checkpoint`` attribute holds its path).
     """
+    require_extra("rl", "pam-train")
     cfg = load_config(algo, config)
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
     if total < 1:
@@ -322,7 +328,10 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         except ImportError:
             raise ConfigError("--tensorboard needs the tensorboard package "
                               "(pip install tensorboard)") from None
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_writable_folder(out)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
 
     import torch
     from stable_baselines3 import PPO, SAC, TD3
@@ -338,7 +347,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     if tensorboard:
         fmts.append(make_output_format("tensorboard", str(out / "tensorboard")))
     model.set_logger(Logger(str(out), fmts))
-    (out / "config.yml").write_text(Path(cfg.path).read_text())
+    (out / CONFIG).write_text(Path(cfg.path).read_text())
     t0 = time.perf_counter()
     cbs = _callbacks(out, cfg, eval_freq, eval_episodes, checkpoint_freq, total, progress, t0)
     held = cbs[1]
@@ -357,12 +366,12 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     try:
         model.learn(total_timesteps=total, callback=cbs, progress_bar=False)
     except KeyboardInterrupt as err:
-        ckpt = out / "checkpoints" / f"model_interrupted_{model.num_timesteps}_steps.zip"
+        ckpt = interrupted_checkpoint(out, model.num_timesteps)
         ckpt.parent.mkdir(parents=True, exist_ok=True)
         model.save(ckpt)
         norm = model.get_vec_normalize_env()
-        if norm is not None:
-            norm.save(str(ckpt.with_name(f"model_vecnormalize_{model.num_timesteps}_steps.pkl")))
+        if norm is not None:  # named as the loader looks for it (pam_gym.baselines.files)
+            norm.save(str(stats_path_for(ckpt)))
         card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
                     wall_clock_s=round(time.perf_counter() - t0, 1), checkpoint=str(ckpt))
         (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
@@ -371,18 +380,18 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     finally:
         env.close()
     wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
+    model.save(out / FINAL_MODEL)
     norm = model.get_vec_normalize_env()
     if norm is not None:
-        norm.save(str(out / "vecnormalize.pkl"))
+        norm.save(str(out / VECNORMALIZE))
     final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm)
     _append_eval(out / "evaluations.csv", model.num_timesteps, time.perf_counter() - t0, final)
     if final["mean_return"] > held.best:  # the final model may be the best one
         held.best = final["mean_return"]
         held.best_at = int(model.num_timesteps)
-        model.save(out / "best_model.zip")
+        model.save(out / BEST_MODEL)
         if norm is not None:
-            norm.save(str(out / "best_vecnormalize.pkl"))
+            norm.save(str(out / BEST_VECNORMALIZE))
     card.update(status="done", timesteps_done=int(model.num_timesteps),
                 wall_clock_s=round(wall, 1), held_out_final=final,
                 held_out_best_return=held.best,
@@ -407,9 +416,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                      eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
                      tensorboard=args.tensorboard, progress=not args.no_progress,
                      force=args.force, command=shlex.join([PROG, *argv]))
-    except ConfigError as err:
-        print(f"{PROG}: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
+    except (ConfigError, MissingExtraError) as err:
+        fail(PROG, err)
     except KeyboardInterrupt as err:
         where = getattr(err, "checkpoint", None)
         if where:

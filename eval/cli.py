@@ -6,7 +6,9 @@
     pam-eval --controller pismc smc pid --seeds 5 --out results/
     pam-eval --controller pid --experiments step poly7
     pam-eval --list                                   # controllers and experiments
-    pam-eval --controller sac --model runs/sac0       # model_path=... for the factory
+    pam-eval --controller sac --model runs/sac0       # a pam-train run folder
+    pam-eval --controller ppo --model logs/ppo/PAM-Track-v0_1   # an rl-zoo3 run folder
+    pam-eval --controller td3 --model agent.zip --policy-hz 100 --no-vecnormalize
     pam-eval --controller pismc smc pid --robustness 200 --out study/   # Monte Carlo
     pam-eval --controller pismc --sweep payload_kg=0.45:3.0:12 --out sweep/
     pam-eval ... --workers 2 | --executor ray [--address ...]
@@ -16,6 +18,12 @@ the real-time factor; a progress bar and one-line warnings go to stderr. ``--out
 writes ``results.csv``, ``report.md`` and PNG figures. ``--robustness`` and ``--sweep``
 run a robustness study instead (:mod:`pam_gym.eval.robustness`, flags in
 :mod:`pam_gym.eval.robustness_cli`).
+
+Everything is checked before anything runs: names, the plant preset, every trained
+model (found, loaded, of the algorithm ``--controller`` names, with its ``VecNormalize``
+statistics; :mod:`pam_gym.baselines.files`), the optional packages a run needs (the
+``rl`` extra for a policy controller, ``ray`` for ``--executor ray``) and that ``--out``
+can be written. The shared argparse pieces are :mod:`pam_gym.cli_args`.
 
 Exit status: 0 all runs succeeded; 1 some runs failed (reported, the rest written);
 2 bad arguments (one line on stderr, nothing run); 130 interrupted (partial results
@@ -28,38 +36,26 @@ import argparse
 import os
 import shlex
 import sys
-import tempfile
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Sequence
 from typing import NoReturn
+
+from pam_gym.cli_args import (
+    ArgumentParser,
+    add_model_arguments,
+    check_writable_folder,
+    fail,
+    int_at_least,
+    model_overrides,
+    require_extra_or_exit,
+)
 
 __all__ = ["main"]
 
 PROG = "pam-eval"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``minimum``, else a one-line error."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-
-    return parse
-
-
-def _parser() -> _Parser:
-    p = _Parser(prog=PROG, description="Evaluate PAM controllers on the paper's five "
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description="Evaluate PAM controllers on the paper's five "
                 "experiments (Table 4) in the PAM-Track-v0 simulator.",
                 epilog="exit status: 0 all runs succeeded, 1 some runs failed (reported, "
                 "the rest written), 2 bad arguments (nothing run), 130 interrupted")
@@ -67,17 +63,14 @@ def _parser() -> _Parser:
                    help="controller name(s), see --list")
     p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
                    help="experiment id(s) (default: all five)")
-    p.add_argument("--seeds", type=_int_at_least(1), default=1, metavar="N",
+    p.add_argument("--seeds", type=int_at_least(1), default=1, metavar="N",
                    help="number of seeds per run (default 1); mean +- sample std")
-    p.add_argument("--seed-start", type=_int_at_least(0), default=0, metavar="S",
+    p.add_argument("--seed-start", type=int_at_least(0), default=0, metavar="S",
                    help="first seed (default 0)")
     p.add_argument("--fidelity", choices=("lab", "ideal"), default="lab",
                    help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
     p.add_argument("--params", default="reconstructed", metavar="PRESET",
                    help="plant preset: reconstructed (default) or geometry_fixed")
-    p.add_argument("--model", nargs="+", metavar="PATH|NAME=PATH",
-                   help="model_path for an RL controller: PATH with one --controller, "
-                   "or NAME=PATH per controller")
     p.add_argument("--out", "-o", metavar="DIR",
                    help="write results.csv, report.md and PNG figures here")
     p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
@@ -85,6 +78,7 @@ def _parser() -> _Parser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: only on a terminal)")
     p.add_argument("--list", action="store_true", help="list controllers and experiments")
+    add_model_arguments(p)
     from pam_gym.eval.robustness_cli import add_arguments
 
     add_arguments(p)
@@ -92,8 +86,7 @@ def _parser() -> _Parser:
 
 
 def _fail(message: str) -> NoReturn:
-    sys.stderr.write(f"{PROG}: error: {message}\n")
-    raise SystemExit(2)
+    fail(PROG, message)
 
 
 def _available_controllers() -> list[str]:
@@ -125,37 +118,6 @@ def _print_list() -> None:
               + "; ".join(windows))
 
 
-def _model_overrides(models: Sequence[str] | None,
-                     ctrls: Sequence[str]) -> dict[str, dict[str, str]]:
-    if not models:
-        return {}
-    out: dict[str, dict[str, str]] = {}
-    for item in models:
-        name, sep, path = item.partition("=")
-        if not sep:
-            if len(ctrls) != 1 or len(models) != 1:
-                _fail("--model PATH needs exactly one --controller; with several, pass "
-                      "--model NAME=PATH for each")
-            name, path = ctrls[0], item
-        if name not in ctrls:
-            _fail(f"--model {item}: {name!r} is not among --controller {' '.join(ctrls)}")
-        if not (Path(path).exists() or Path(path + ".zip").exists()):
-            _fail(f"--model {item}: no such file or folder {path!r} (nor {path}.zip)")
-        out[name] = {"model_path": path}
-    return out
-
-
-def _check_writable(out: str) -> Path:
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".pam-eval-", delete=True):
-            pass
-    except OSError as err:
-        _fail(f"cannot write to --out {out!r}: {err.strerror or err}")
-    return path
-
-
 def _validate(args: argparse.Namespace) -> dict:
     """Every argument checked before anything runs (exit 2 on the first bad one)."""
     from pam_gym.eval.experiments import EXPERIMENT_IDS
@@ -178,9 +140,25 @@ def _validate(args: argparse.Namespace) -> dict:
         resolve_params(args.params)
     except ValueError as err:
         _fail(" ".join(str(err).split()))
-    overrides = _model_overrides(args.model, args.controller)
-    out = _check_writable(args.out) if args.out else None
+    overrides = model_overrides(args, PROG)
+    out = None
+    if args.out:
+        try:
+            out = check_writable_folder(args.out)
+        except ValueError as err:
+            _fail(str(err))
     return {"overrides": overrides, "out": out}
+
+
+def _check_study(args: argparse.Namespace) -> None:
+    """What a study needs that its own checks (:mod:`pam_gym.eval.robustness_cli`) do not
+    cover, checked before it starts: the packages, and every trained model."""
+    if getattr(args, "executor", None) == "ray":
+        require_extra_or_exit(PROG, "ray", "--executor ray")
+    if args.controller:
+        known = _available_controllers()
+        if all(c in known for c in args.controller):  # unknown names: the study says so
+            model_overrides(args, PROG)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -193,6 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pam_gym.eval import robustness_cli
 
     if robustness_cli.is_study(args):
+        _check_study(args)
         return robustness_cli.run(args, argv)
     checked = _validate(args)
 

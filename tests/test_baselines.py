@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import json
 import math
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ import pam_gym  # noqa: E402, F401
 from pam_gym import controllers  # noqa: E402
 from pam_gym.baselines import POLICIES_DIR  # noqa: E402
 from pam_gym.baselines.config import ALGOS, ConfigError, default_config_path, load_config  # noqa: E402
+from pam_gym.baselines.files import stats_path_for  # noqa: E402
 from pam_gym.baselines.policy import PolicyController  # noqa: E402
 from pam_gym.baselines.train import main, train  # noqa: E402
 
@@ -218,10 +220,13 @@ def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
     assert (tmp_path / "keep.txt").is_file()
 
 
-def test_an_interrupted_run_saves_a_checkpoint_and_says_where(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("algo", ["ppo", "td3"])  # with and without VecNormalize
+def test_an_interrupted_run_is_scored_by_the_command_it_prints(algo, tmp_path, monkeypatch,
+                                                                capsys):
     from stable_baselines3.common.callbacks import BaseCallback
 
     import pam_gym.baselines.train as bt
+    from pam_gym.eval.cli import main as pam_eval
 
     class Interrupt(BaseCallback):
         def _on_step(self) -> bool:
@@ -231,13 +236,55 @@ def test_an_interrupted_run_saves_a_checkpoint_and_says_where(tmp_path, monkeypa
 
     real = bt._callbacks
     monkeypatch.setattr(bt, "_callbacks", lambda *a, **k: [*real(*a, **k), Interrupt()])
-    code = main(["--algo", "td3", "--timesteps", "1000", "--out", str(tmp_path / "r"),
-                 "--config", str(_tiny_config("td3", tmp_path)), "--no-progress"])
+    code = main(["--algo", algo, "--timesteps", "1000", "--out", str(tmp_path / "r"),
+                 "--config", str(_tiny_config(algo, tmp_path)), "--no-progress"])
     assert code == 130
     err = capsys.readouterr().err
     ckpts = list((tmp_path / "r" / "checkpoints").glob("model_interrupted_*_steps.zip"))
     assert len(ckpts) == 1 and str(ckpts[0]) in err
     card = json.loads((tmp_path / "r" / "model_card.json").read_text())
     assert card["status"] == "interrupted"
-    # ... and the checkpoint loads as a controller
-    assert PolicyController("td3", ckpts[0]).policy_hz == 100.0
+    printed = err.split("score it with ", 1)[1].strip()
+    assert printed == f"pam-eval --controller {algo} --model {ckpts[0]}"
+    assert pam_eval(shlex.split(printed)[1:]) == 0, capsys.readouterr().err
+    assert "real-time factor" in capsys.readouterr().out
+
+
+def test_every_checkpoint_pam_train_writes_loads_with_its_own_statistics(tiny_run):
+    algo, out, _ = tiny_run
+    ckpts = sorted((out / "checkpoints").glob("model_*_steps.zip"))
+    assert ckpts
+    for ckpt in ckpts:
+        stats = stats_path_for(ckpt)
+        assert stats.is_file() == (algo == "ppo"), stats  # SB3 saved it under this name
+        ctrl = PolicyController(algo, ckpt)
+        assert ctrl.files.vecnormalize == (stats if algo == "ppo" else None)
+    best = PolicyController(algo, out / "best_model.zip")
+    assert best.files.vecnormalize == (out / "best_vecnormalize.pkl" if algo == "ppo" else None)
+
+
+def test_a_tiny_run_folder_scores_with_pam_eval(tiny_run, capsys):
+    from pam_gym.eval.cli import main as pam_eval
+
+    algo, out, _ = tiny_run
+    assert pam_eval(["--controller", algo, "--model", str(out), "--experiments", "step"]) == 0
+    assert algo in capsys.readouterr().out
+
+
+def test_pam_train_refuses_an_unwritable_out_before_training(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit) as stop:
+        main(["--algo", "sac", "--out", str(blocker / "run")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write to --out" in err
+
+
+def test_pam_train_budgets_accept_exponents_but_not_fractions():
+    from pam_gym.baselines.train import _parser
+
+    assert _parser().parse_args(["--algo", "sac", "--out", "x", "--timesteps", "2e5"]
+                                ).timesteps == 200_000
+    with pytest.raises(SystemExit):
+        _parser().parse_args(["--algo", "sac", "--out", "x", "--timesteps", "1.5"])

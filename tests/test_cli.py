@@ -1,16 +1,22 @@
 """``pam-eval`` (eval.cli): listing, argument errors (exit 2, one line, nothing run),
 the files of --out, and failure reporting."""
 
+import ast
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from pam_gym import controllers
+from pam_gym.baselines import POLICIES_DIR
 from pam_gym.eval.cli import main
 from pam_gym.eval.experiments import EXPERIMENT_IDS
 from pam_gym.eval.suite import COLUMNS
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _exit_code(argv, capsys) -> tuple[int, str, str]:
@@ -44,6 +50,16 @@ def test_list_shows_controllers_and_experiments(capsys) -> None:
         (["--controller", "pismc", "--model", "does/not/exist"], "no such file"),
         (["--controller", "pismc", "pismc_unsquared", "--model", "x"], "exactly one --controller"),
         (["--controller", "pismc", "--bogus"], "unrecognized arguments"),
+        (["--controller", "pismc", "--seeds", "1.5"], "'1.5' is not an integer"),
+        (["--controller", "ppo", "--policy-hz", "100"], "needs exactly one --model"),
+        (["--controller", "ppo", "--no-vecnormalize"], "--no-vecnormalize needs --model"),
+        (["--controller", "pid", "--model", str(POLICIES_DIR / "sac")], "takes no model"),
+        (["--controller", "sac", "--model", str(POLICIES_DIR / "ppo")],
+         "holds a PPO model, not SAC"),
+        (["--controller", "sac", "--model", str(POLICIES_DIR / "sac"), "--policy-hz", "-1"],
+         "--policy-hz -1: must be a positive number"),
+        (["--controller", "ppo", "sac", "--model", f"ppo={POLICIES_DIR / 'ppo'}",
+          "--policy-hz", "sac=100"], "--policy-hz sac=100: controller 'sac' has no --model"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(argv, needle, capsys) -> None:
@@ -120,9 +136,57 @@ def test_a_failing_controller_is_reported_and_the_rest_written(tmp_path, capsys)
 
 
 def test_python_dash_m_eval_runs_without_a_traceback() -> None:
-    bad = subprocess.run([sys.executable, "-m", "eval", "--controller", "nope"],
+    bad = subprocess.run([sys.executable, "-m", "pam_gym.eval", "--controller", "nope"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
-    listed = subprocess.run([sys.executable, "-m", "eval", "--list"], capture_output=True,
+    listed = subprocess.run([sys.executable, "-m", "pam_gym.eval", "--list"], capture_output=True,
                             text=True, timeout=120)
     assert listed.returncode == 0 and "poly7_rest" in listed.stdout
+
+
+def test_a_bare_zip_scores_once_its_rate_and_normalisation_are_given(tmp_path, capsys) -> None:
+    bare = tmp_path / "agent.zip"
+    shutil.copy(POLICIES_DIR / "sac" / "model.zip", bare)
+    code, _, err = _exit_code(["--controller", "sac", "--model", str(bare), "--experiments",
+                               "step"], capsys)
+    assert code == 2 and "--policy-hz" in err
+    code, out, err = _exit_code(["--controller", "sac", "--model", str(bare), "--policy-hz",
+                                 "100", "--no-vecnormalize", "--experiments", "step",
+                                 "--fidelity", "ideal", "--out", str(tmp_path / "r"),
+                                 "--no-plots"], capsys)
+    assert code == 0, err
+    report = (tmp_path / "r" / "report.md").read_text()
+    assert f"model_path={bare}" in report and "policy_hz=100.0" in report
+
+
+def test_several_models_are_given_by_controller_name(capsys) -> None:
+    code, out, err = _exit_code(
+        ["--controller", "ppo", "sac", "--model", f"ppo={POLICIES_DIR / 'ppo'}",
+         f"sac={POLICIES_DIR / 'sac'}", "--experiments", "step", "--fidelity", "ideal"],
+        capsys)
+    assert code == 0, err
+    assert "ppo" in out and "sac" in out
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+    return found
+
+
+def test_the_command_lines_share_one_arguments_module_and_do_not_import_each_other() -> None:
+    cli, study, train = (ROOT / "eval" / "cli.py", ROOT / "eval" / "robustness_cli.py",
+                         ROOT / "baselines" / "train.py")
+    assert "pam_gym.eval.cli" not in _imports(study)  # the cycle is gone
+    for path in (cli, train):
+        assert "pam_gym.cli_args" in _imports(path), path
+    for path in (cli, study, train):  # no private copy of the exit-2 parser
+        tree = ast.parse(path.read_text())
+        bases = [ast.unparse(b) for n in ast.walk(tree) if isinstance(n, ast.ClassDef)
+                 for b in n.bases]
+        assert "argparse.ArgumentParser" not in bases, path

@@ -1,0 +1,260 @@
+"""The command-line pieces ``pam-eval`` (with its study flags) and ``pam-train`` share.
+
+- :class:`ArgumentParser`: a bad argument is ONE line on stderr, exit status 2, no usage
+  dump; :func:`fail` does the same for errors found after parsing.
+- :func:`int_at_least`, :func:`positive_float`: argparse types with a bound that say
+  what is wrong (``--seeds: must be >= 1, got 0``); ``2e5`` is an integer, ``1.5`` is not.
+- :func:`check_writable_folder`: an output folder that can be written, checked (and
+  created) before anything runs.
+- :func:`require_extra_or_exit`: a missing optional dependency as one line naming the
+  ``pip install`` command (:mod:`pam_gym.extras`).
+- :func:`add_model_arguments` and :func:`model_overrides`: ``--model``, ``--policy-hz``,
+  ``--vecnormalize``, ``--no-vecnormalize``, resolved into controller overrides with
+  every model found and loaded first (:mod:`pam_gym.baselines.files`).
+
+The module sits in the core package, not in ``pam_gym.eval``, so that ``pam-train``
+uses it without importing the evaluation harness (pandas, matplotlib), and so that
+``pam_gym.eval.cli`` and ``pam_gym.eval.robustness_cli`` both import it instead of each
+other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = [
+    "ArgumentParser",
+    "add_model_arguments",
+    "check_writable_folder",
+    "fail",
+    "int_at_least",
+    "model_overrides",
+    "one_line",
+    "positive_float",
+    "require_extra_or_exit",
+]
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose errors are one line and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit 2."""
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
+def one_line(message: object) -> str:
+    """A message (or an exception's text) with its whitespace runs folded to one space."""
+    return " ".join(str(message).split())
+
+
+def fail(prog: str, message: object) -> NoReturn:
+    """Print ``PROG: error: MESSAGE`` (one line) on stderr and exit with status 2."""
+    sys.stderr.write(f"{prog}: error: {one_line(message)}\n")
+    raise SystemExit(2)
+
+
+def int_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum`` (``200000`` or ``2e5``), else an error
+    naming the value (``'1.5' is not an integer``, ``must be >= 1, got 0``)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            try:
+                number = float(text)
+            except ValueError:
+                number = math.nan
+            if not (math.isfinite(number) and number.is_integer()):
+                raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+            value = int(number)
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0 (a rate in Hz, a period in s)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def check_writable_folder(path: str | Path, flag: str = "--out") -> Path:
+    """Create ``path`` if needed and prove a file can be written in it.
+
+    :param flag: the option's name, for the message.
+    :raises ValueError: it cannot be created or written (``cannot write to --out 'x':
+        Permission denied``).
+    """
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".pam-gym-", delete=True):
+            pass
+    except OSError as err:
+        raise ValueError(f"cannot write to {flag} {str(path)!r}: "
+                         f"{err.strerror or err}") from None
+    return folder
+
+
+def require_extra_or_exit(prog: str, extra: str, feature: str) -> None:
+    """:func:`pam_gym.extras.require_extra`, as one line and exit status 2."""
+    from pam_gym.extras import MissingExtraError, require_extra
+
+    try:
+        require_extra(extra, feature)
+    except MissingExtraError as err:
+        fail(prog, err)
+
+
+# --- trained models -------------------------------------------------------------------
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--model``, ``--policy-hz``, ``--vecnormalize`` and ``--no-vecnormalize``.
+
+    Each takes ``VALUE`` (with one controller that has a model) or ``NAME=VALUE`` per
+    controller; see :func:`model_overrides`.
+    """
+    g = parser.add_argument_group(
+        "trained models", "for the RL controllers (ppo, sac, td3): a pam-train run "
+        "folder or zip, an rl-zoo3 run folder (logs/ALGO/PAM-Track-v0_N), or any SB3 zip "
+        "with --policy-hz and --vecnormalize/--no-vecnormalize")
+    g.add_argument("--model", nargs="+", metavar="PATH|NAME=PATH",
+                   help="the model to evaluate: PATH with one --controller, or NAME=PATH "
+                   "per controller (default: the shipped one)")
+    g.add_argument("--policy-hz", nargs="+", metavar="HZ|NAME=HZ",
+                   help="the rate the model was trained at (its env's control_hz); needed "
+                   "for a zip with no pam-train model card or rl-zoo3 config beside it")
+    g.add_argument("--vecnormalize", nargs="+", metavar="PKL|NAME=PKL",
+                   help="the VecNormalize statistics of a zip with nothing beside it that "
+                   "says how it was trained")
+    g.add_argument("--no-vecnormalize", nargs="*", metavar="NAME",
+                   help="the model (or the named ones) was trained on raw observations")
+
+
+def _per_controller(flag: str, items: Sequence[str] | None, names: Sequence[str],
+                    prog: str, controllers: Sequence[str] = ()) -> dict[str, str]:
+    """``VALUE`` (exactly one candidate) or ``NAME=VALUE`` items -> {name: value}.
+
+    A ``=`` counts as ``NAME=`` only when the part before it is a controller's name (a
+    path may hold ``=`` itself); ``names`` are those the flag may be given for.
+    """
+    out: dict[str, str] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if sep and name in controllers and name not in names:
+            fail(prog, f"{flag} {item}: controller {name!r} has no --model")
+        if not (sep and name in names):
+            if len(names) != 1 or len(items) != 1:
+                what = "--controller" if flag == "--model" else "--model"
+                fail(prog, f"{flag} {item}: a bare value needs exactly one {what} "
+                     f"(given: {' '.join(names) or 'none'}); with several, pass "
+                     f"{flag} NAME=VALUE for each")
+            name, value = names[0], item
+        if name in out:
+            fail(prog, f"{flag} given twice for {name!r}")
+        if not value:
+            fail(prog, f"{flag} {item}: empty value")
+        out[name] = value
+    return out
+
+
+def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
+                    ) -> dict[str, dict[str, Any]]:
+    """Controller overrides from ``--model`` and friends, every model checked first.
+
+    Each policy controller among ``args.controller`` (``ppo``, ``sac``, ``td3``, and any
+    controller given a ``--model``) is built once here, so a missing ``rl`` extra, a
+    missing file, a model of another algorithm, a zip that does not load, or a model
+    whose ``VecNormalize`` statistics are missing stops the command before anything
+    runs: one line, exit status 2.
+
+    :param args: parsed arguments with ``controller``, ``model``, ``policy_hz``,
+        ``vecnormalize`` and ``no_vecnormalize`` (:func:`add_model_arguments`).
+    :returns: ``{controller: {"model_path": ..., "policy_hz": ..., "vecnormalize": ...}}``
+        for each controller with a ``--model``, with absolute paths (workers of a study
+        need not start in this folder) and the values the model was resolved to, so
+        every worker loads exactly the checked files.
+    """
+    from pam_gym.baselines.config import ALGOS
+    from pam_gym.extras import MissingExtraError
+
+    ctrls = list(getattr(args, "controller", None) or [])
+    models = _per_controller("--model", getattr(args, "model", None), ctrls, prog)
+    with_model = [c for c in ctrls if c in models]
+    rates = {k: _rate(v, prog) for k, v in _per_controller(
+        "--policy-hz", getattr(args, "policy_hz", None), with_model, prog, ctrls).items()}
+    stats = _per_controller("--vecnormalize", getattr(args, "vecnormalize", None),
+                            with_model, prog, ctrls)
+    raw = getattr(args, "no_vecnormalize", None)
+    if raw is not None:
+        if not with_model:
+            fail(prog, "--no-vecnormalize needs --model")
+        bad = [n for n in raw if n not in with_model]
+        if bad:
+            fail(prog, f"--no-vecnormalize {' '.join(bad)}: not among the controllers with "
+                 f"a --model ({' '.join(with_model)})")
+        raw = raw or with_model
+        both = [n for n in raw if n in stats]
+        if both:
+            fail(prog, f"--vecnormalize and --no-vecnormalize both given for {both[0]!r}")
+    raw = list(raw or [])
+
+    from pam_gym import controllers
+
+    out: dict[str, dict[str, Any]] = {}
+    for name in ctrls:
+        if name not in models and name not in ALGOS:
+            continue
+        kwargs: dict[str, Any] = {}
+        where = ""
+        if name in models:
+            path = models[name]
+            where = f"--model {path}: "
+            if not (Path(path).exists() or Path(path + ".zip").exists()):
+                fail(prog, f"{where}no such file or folder {path!r} (nor {path}.zip)")
+            kwargs["model_path"] = os.path.abspath(path)
+            if name in rates:
+                kwargs["policy_hz"] = rates[name]
+            if name in stats:
+                kwargs["vecnormalize"] = os.path.abspath(stats[name])
+            elif name in raw:
+                kwargs["vecnormalize"] = False
+        try:
+            ctrl = controllers.make(name, **kwargs)
+        except MissingExtraError as err:
+            fail(prog, err)
+        except (OSError, ImportError, ValueError, TypeError) as err:
+            if name in models and name not in ALGOS and "model_path" in str(err):
+                fail(prog, f"{where}controller {name!r} takes no model ({err}); --model is for "
+                     f"the policy controllers {', '.join(ALGOS)}")
+            fail(prog, f"{where}{err}")
+        files = getattr(ctrl, "files", None)
+        if name in models and files is not None:
+            kwargs = {"model_path": str(files.model), "policy_hz": float(files.policy_hz),
+                      "vecnormalize": str(files.vecnormalize) if files.vecnormalize
+                      else False}
+        if name in models:
+            out[name] = kwargs
+    return out
+
+
+def _rate(text: str, prog: str) -> float:
+    try:
+        return positive_float(text)
+    except argparse.ArgumentTypeError as err:
+        fail(prog, f"--policy-hz {text}: {err}")
