@@ -23,7 +23,7 @@ executor       what runs where
                started for the run (``ray.init(num_cpus=workers)``, shut down at the end)
                or, with ``address``, an existing cluster (``ray.init(address=...)``, left
                running). The cluster's nodes need pam-gym installed (the same version) so
-               that the tasks can import it. Optional: ``pip install 'ray[default]>=2.9'``
+               that the tasks can import it. Optional: ``pip install "pam-gym[ray]"``
 =============  ==============================================================================
 
 Work is kept at two items per worker in flight, so results stream back as they finish
@@ -223,17 +223,17 @@ class RayExecutor(Executor):
     :param workers: CPUs of the local Ray (ignored with ``address``: the cluster's size
         decides)
     :param address: an existing cluster (``"auto"``, ``"ray://host:10001"``, ...), or None
-    :raises ValueError: Ray is not installed
+    :raises pam_gym.extras.MissingExtraError: Ray is not installed (an ``ImportError``
+        and a ``ValueError``; the message is the install command)
     """
 
     name = "ray"
 
     def __init__(self, workers: int, address: str | None = None) -> None:
         if not ray_available():
-            raise ValueError(
-                "--executor ray needs Ray, which is not installed; pip install "
-                "'ray[default]>=2.9' (or use --executor local)"
-            )
+            from pam_gym.extras import missing_extra_error
+
+            raise missing_extra_error("ray", "--executor ray")
         self.workers = workers
         self.address = address
         self._started = False

@@ -352,12 +352,13 @@ def test_a_study_needs_an_out_folder(capsys) -> None:
 
 def test_ray_missing_is_a_clean_error(monkeypatch, tmp_path, capsys) -> None:
     monkeypatch.setattr(executors, "ray_available", lambda: False)
-    with pytest.raises(ValueError, match="needs Ray, which is not installed; pip install"):
+    with pytest.raises(ImportError, match='needs ray, which is not installed: pip install '
+                       '"pam-gym\\[ray\\]"'):
         executors.make_executor("ray", 2)
     argv = ["--controller", "pid", "--robustness", "2", "--executor", "ray",
             "--out", str(tmp_path)]
     assert rc.run(_parser().parse_args(argv)) == 2
-    assert "needs Ray" in capsys.readouterr().err
+    assert 'pip install "pam-gym[ray]"' in capsys.readouterr().err
 
 
 def test_resuming_after_the_code_changed_warns(inline_result, tmp_path) -> None:
