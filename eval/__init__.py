@@ -14,6 +14,9 @@
   and the scoring (``score``, ``summarize``)
 - :mod:`pam_gym.eval.plots`: Figures 3-8; :mod:`pam_gym.eval.report`: tables, report.md, results.csv
 - :mod:`pam_gym.eval.cli`: the ``pam-eval`` command
+- :mod:`pam_gym.eval.robustness`: robustness studies (``run_study``; its docstring maps
+  the modules: ``studies``, ``cases``, ``executors``, ``study_folder``, ``study_summary``,
+  ``robustness_report``, ``robustness_plots``, ``robustness_cli``)
 """
 
 from pam_gym.eval.experiments import EXPERIMENT_IDS, EXPERIMENTS, Experiment, get_experiment
