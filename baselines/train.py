@@ -84,6 +84,9 @@ from pam_gym.extras import MissingExtraError, require_extra
 __all__ = ["HELD_OUT_SEED", "RunResult", "held_out_scores", "main", "train"]
 
 PROG = "pam-train"
+#: What a run writes into its folder: ``--force`` removes these and refuses anything else.
+_RUN_ENTRIES = (FINAL_MODEL, VECNORMALIZE, BEST_MODEL, BEST_VECNORMALIZE, MODEL_CARD, CONFIG,
+                "evaluations.csv", "progress.csv", "log.txt", CHECKPOINTS, "tensorboard")
 #: First env seed of the held-out evaluation references (training seeds stay below it).
 HELD_OUT_SEED = 10_000
 
@@ -97,7 +100,8 @@ def _parser() -> ArgumentParser:
     p.add_argument("--seed", type=int_at_least(0), default=0, metavar="S",
                    help="seeds torch, numpy, the algorithm and the training envs (default 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="run directory")
-    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an earlier pam-train run in --out (nothing else)")
     p.add_argument("--config", metavar="YAML",
                    help="hyperparameter file in rl-zoo3 format (default "
                    "baselines/hyperparams/<algo>.yml)")
@@ -297,7 +301,9 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     :param eval_episodes: number of held-out references.
     :param checkpoint_freq: checkpoint every N env steps.
     :param tensorboard: also log to ``out/tensorboard``.
-    :param progress: show a tqdm bar. :param force: overwrite a non-empty ``out``.
+    :param progress: show a tqdm bar.
+    :param force: overwrite an earlier run in ``out`` (only the files a run writes; a
+        folder holding anything else is refused).
     :param command: the command line, for the model card.
     :raises MissingExtraError: the ``rl`` extra (stable-baselines3, torch) is missing;
         the message is the install command (an ``ImportError``).
@@ -321,7 +327,12 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         if not force:
             raise ConfigError(f"--out {str(out)!r} exists and is not empty; pass --force to "
                               "overwrite it or choose another directory")
-        shutil.rmtree(out)
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in _RUN_ENTRIES)
+        if foreign:
+            raise ConfigError(f"--out {str(out)!r} holds {', '.join(foreign[:3])}"
+                              f"{', ...' if len(foreign) > 3 else ''}, which pam-train did "
+                              "not write; --force overwrites only an earlier pam-train run: "
+                              "choose another directory")
     if tensorboard:
         try:
             import tensorboard as _tb  # noqa: F401
@@ -332,6 +343,12 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         check_writable_folder(out)
     except ValueError as err:
         raise ConfigError(str(err)) from None
+    for entry in _RUN_ENTRIES:  # --force: the earlier run's files, nothing else
+        path = out / entry
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
 
     import torch
     from stable_baselines3 import PPO, SAC, TD3

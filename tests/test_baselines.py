@@ -220,6 +220,29 @@ def test_cli_refuses_a_non_empty_out_without_force(tmp_path):
     assert (tmp_path / "keep.txt").is_file()
 
 
+def test_force_refuses_a_folder_holding_files_pam_train_did_not_write(tmp_path, capsys):
+    (tmp_path / "model_card.json").write_text("{}")
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit) as stop:
+        main(["--algo", "td3", "--out", str(tmp_path), "--force"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "notes.txt, which pam-train did not write" in err
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    assert (tmp_path / "model_card.json").is_file()
+
+
+def test_force_replaces_an_earlier_run(tmp_path):
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "model_999_steps.zip").write_bytes(b"old")
+    (out / "model_card.json").write_text('{"old": true}')
+    train("td3", out, timesteps=150, config=_tiny_config("td3", tmp_path), eval_freq=0,
+          eval_episodes=1, checkpoint_freq=10_000, force=True)
+    assert not (out / "checkpoints" / "model_999_steps.zip").exists()
+    assert json.loads((out / "model_card.json").read_text())["status"] == "done"
+
+
 @pytest.mark.parametrize("algo", ["ppo", "td3"])  # with and without VecNormalize
 def test_an_interrupted_run_is_scored_by_the_command_it_prints(algo, tmp_path, monkeypatch,
                                                                 capsys):
