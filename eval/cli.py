@@ -98,12 +98,16 @@ def _available_controllers() -> list[str]:
 
 
 def _print_list() -> None:
+    from pam_gym.baselines.config import ALGOS
     from pam_gym.eval.experiments import EXPERIMENTS
     from pam_gym.eval.paper import TABLE4
+    from pam_gym.extras import install_command, is_installed
 
+    rl_missing = not is_installed("rl")
     print("controllers:")
     for name in _available_controllers():
-        print(f"  {name}")
+        needs = f"  (needs {install_command('rl')})" if rl_missing and name in ALGOS else ""
+        print(f"  {name}{needs}")
     print("experiments (Table 4 order):")
     for e in EXPERIMENTS.values():
         paper = TABLE4[e.id]

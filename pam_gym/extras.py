@@ -21,9 +21,10 @@ The wording lives only here.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
-__all__ = ["EXTRAS", "MissingExtraError", "install_command", "missing_extra_error",
-           "missing_packages", "require_extra"]
+__all__ = ["EXTRAS", "MissingExtraError", "install_command", "is_installed",
+           "missing_extra_error", "missing_packages", "require_extra"]
 
 #: extra -> the modules it provides (their pip names in ``_PIP_NAMES`` where they differ).
 EXTRAS: dict[str, tuple[str, ...]] = {
@@ -51,6 +52,13 @@ def install_command(extra: str) -> str:
     if extra not in EXTRAS:
         raise ValueError(f"unknown extra {extra!r}; valid: {', '.join(EXTRAS)}")
     return f'pip install "pam-gym[{extra}]"'
+
+
+def is_installed(extra: str) -> bool:
+    """Whether every package of ``extra`` can be found, without importing any (for
+    listings; :func:`require_extra` is the check before use)."""
+    install_command(extra)  # validates the name
+    return all(importlib.util.find_spec(module) is not None for module in EXTRAS[extra])
 
 
 def missing_packages(extra: str) -> list[str]:

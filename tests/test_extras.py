@@ -48,6 +48,13 @@ def test_the_hint_names_the_extra_and_the_packages():
         install_command("gpu")
 
 
+def test_pam_eval_list_says_which_controllers_need_the_rl_extra(tmp_path):
+    proc = _run(RL, _cli("pam_gym.eval.cli", ["--list"]), tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert f"  sac  (needs {RL_HINT})" in lines and "  pismc" in lines
+
+
 def test_pam_eval_on_a_classical_controller_runs_without_torch(tmp_path):
     proc = _run(RL, _cli("pam_gym.eval.cli", ["--controller", "pismc", "--experiments",
                                               "step", "--fidelity", "ideal"]), tmp_path)
