@@ -4,10 +4,13 @@
   :mod:`pam_gym.baselines.config`, files in ``baselines/hyperparams/``);
 - :mod:`pam_gym.baselines.policy`: a trained policy as a controller (``controllers.make("sac")``
   loads the shipped one from ``baselines/policies/sac/``; ``model_path=`` loads yours);
+- :mod:`pam_gym.baselines.files`: where a model's zip, statistics and rate are, for
+  pam-train runs and checkpoints, rl-zoo3 run folders and bare SB3 zips;
 - :mod:`pam_gym.baselines.curves`: the learning-curve plot from the runs' ``evaluations.csv``.
 
 Importing this package does not import torch; :mod:`pam_gym.baselines.policy` and
-:mod:`pam_gym.baselines.train` do when used.
+:mod:`pam_gym.baselines.train` do when used, after checking for the ``rl`` extra
+(``pip install "pam-gym[rl]"``, :mod:`pam_gym.extras`).
 """
 
 from pathlib import Path
