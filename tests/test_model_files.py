@@ -116,10 +116,12 @@ def test_an_rl_zoo3_run_without_control_hz_was_trained_at_the_env_default(tmp_pa
     assert find_policy_files(run).policy_hz == env.unwrapped.control_hz == 1000.0
 
 
-@pytest.mark.parametrize("name", ["best_model.zip", "rl_model_2048_steps.zip"])
-def test_other_zips_of_an_rl_zoo3_run_use_the_run_statistics_as_rl_zoo3_does(name, tmp_path):
+@pytest.mark.parametrize("name", ["PAM-Track-v0.zip", "best_model.zip",
+                                  "rl_model_2048_steps.zip"])
+def test_each_zip_of_an_rl_zoo3_run_uses_the_run_statistics_as_rl_zoo3_does(name, tmp_path):
     run = _zoo_run(tmp_path)
-    shutil.copy(run / "PAM-Track-v0.zip", run / name)
+    if not (run / name).exists():
+        shutil.copy(run / "PAM-Track-v0.zip", run / name)
     files = find_policy_files(run / name)
     assert files.model == run / name and files.policy_hz == 100.0
     assert files.vecnormalize == run / "PAM-Track-v0" / "vecnormalize.pkl"
