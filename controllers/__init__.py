@@ -9,7 +9,7 @@ names; ``@controllers.register(name)`` and ``controllers.register_lazy(name,
 =========================  ==========================================================
 name                       controller
 =========================  ==========================================================
-``pismc``                  the paper's PI sliding-mode law, eqs 17-25 (MODEL.md sec. 4)
+``pismc``                  the paper's PI sliding-mode law, eqs 17-25 (docs/model.md)
 ``pismc_unsquared``        the same with lambda instead of lambda^2 (ablation)
 ``smc``                    traditional integral SMC with model-based equivalent control
 ``pid``                    PID with derivative filter, anti-windup, velocity feedforward

@@ -18,19 +18,18 @@ tracking and feedback corrects the rest. Anti-windup: conditional integration (t
 sample's ``e dt`` is not added while the unclipped command is saturated and e would
 push it further).
 
-Tuning (not on the five evaluation experiments): Nelder-Mead on the log-gains (90
-evaluations) minimising, on the lab-fidelity reconstructed plant over the training
-family ``pam_gym.references.random_reference`` seeds 100-115 (6 s each),
+Tuning, on the training family and never on the five evaluation experiments:
+Nelder-Mead on the log-gains, on the lab-fidelity reconstructed plant over
+``pam_gym.references.random_reference`` seeds 100-115 (6 s each), minimising
 ``J = mean over smooth references of max|e| (mm) + mean over step references of RMS e
-(mm) + mean |u_k - u_{k-1}| (V)``, errors for t >= 0.5 s; the last term (1 mm per V of
+(mm) + mean |u_k - u_{k-1}| (V)``, errors for t >= 0.5 s. The last term (1 mm per V of
 step-to-step command change) keeps the valve from chattering: without it the search
-runs to kp ~ 9 V/mm, kd ~ 180 V/(m/s) and 0.17 V of chatter per sample for 1 % less J.
-Start from loop shaping at mid-stroke: an open-loop test gives about 0.09 (filling) and
-0.04 (venting) m/s per V, behind the plant's slow mode (eigenvalue -13.3 1/s), so
-kv = 15 V/(m/s) ~ 1 / 0.065, kp = 500 V/m (crossover near 5 Hz), kd = 30 V/(m/s) (a
-zero near the slow mode), ki = 1000 V/(m s). The search ended at J = 2.006 (start
-2.37): mean smooth max error 0.087 mm, step RMS 1.88 mm, chatter 0.041 V/step; the
-defaults are its result, rounded.
+buys a little J with much higher kp and kd and a valve that chatters. The search
+started from a loop shaping at mid-stroke (kv = 15 V/(m/s), near the inverse of the
+open-loop speed per volt; kp = 500 V/m; kd = 30 V/(m/s), a zero near the plant's slow
+mode of -13.3 1/s from ``tests/test_physics.py``; ki = 1000 V/(m s)). The defaults are
+its result, rounded; no command in the repository reruns the search, and
+``pam-eval --controller pid`` scores the defaults.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""The paper's PI sliding-mode controller, eqs 17-25 as restored in MODEL.md section 4.
+"""The paper's PI sliding-mode controller, eqs 17-25 as restored for the bench.
+
+What was restored and why is on the docs' model page (docs/model.md, "The controllers,
+as implemented").
 
 Error ``e = x_f - x_D`` with ``x_f`` the measured position through a first-order
 low-pass (:class:`pam_gym.controllers.filters.LowPass`, Tustin, 100 Hz). ``de`` and ``dde`` are
@@ -25,7 +28,9 @@ and acceleration; ``ie`` is the backward-rectangle integral of ``e``. With
 
 Units: e in m, de in m/s, dde in m/s^2, s in m/s^2, u_SMC in m/s^3, u in V.
 ``G`` (V per m/s^3) is the one constant the paper omits: eq 24 drops ``1/g_hat`` and
-nothing converts m/s^3 into volts; ``G = 1e-3`` is MODEL.md's value.
+nothing converts m/s^3 into volts; with ``G = 1e-3`` the restored law comes within 25 %
+of every Table 4 error on the reconstructed plant (0.82x to 1.19x, seed 0:
+``pam-eval --controller pismc``).
 
 Honest note: without ``f_hat`` and ``g_hat`` this law is LINEAR in e, de, dde and ie
 plus the jerk feedforward, apart from the small ``eta |s| sat(s/phi)`` term: with the
@@ -33,9 +38,10 @@ default gains it is a PID-like law on the filtered error (1.3 V/mm proportional)
 PI post-compensator, not a model-based sliding-mode design; the reaching argument of
 eqs 20-23 needs f_hat and g_hat and so does not carry over to eq 24. The twice
 differenced position makes the command noisy: on the lab plant the ``3 l2 dde`` term
-(0.39 V per m/s^2 through G Kp) moves the valve by about 0.9 V from one sample to the
-next on average (training references, scratch runs), where the tuned PID and SMC move
-it by 0.02-0.04 V.
+(0.39 V per m/s^2 through G Kp) reverses the valve 186 to 423 times per second over the
+five experiments, where ``pid`` and ``smc`` reverse it 2 to 134 times
+(``pam-eval --controller pismc pid smc``, column ``valve_reversals_per_s`` of
+``results.csv``, seed 0).
 
 Anti-windup: conditional integration (clamping) of the PI integral of eq 25: the
 sample's ``u_SMC dt`` is not added while the unclipped command exceeds +-u_max and
@@ -69,7 +75,7 @@ def sat(z: float) -> float:
 
 @dataclass(frozen=True)
 class PISMCGains:
-    """The PISMC's settings, Table 3 with MODEL.md section 4's reading."""
+    """The PISMC's settings: Table 3, with lambda squared as the paper uses it."""
 
     lpf_cutoff_hz: float = gain(100.0, "Hz", doc="cut-off of the position low-pass (Table 3)")
     lam: float = gain(
@@ -80,7 +86,7 @@ class PISMCGains:
     kp: float = gain(1.3, "dimensionless", "nonnegative", doc="proportional gain of eq 25")
     ki: float = gain(0.125, "1/s", "nonnegative", doc="integral gain of eq 25")
     gain_v_per_m_s3: float = gain(
-        1e-3, "V/(m/s^3)", doc="G: converts u_SMC (m/s^3) to volts (MODEL.md section 4)"
+        1e-3, "V/(m/s^3)", doc="G: converts u_SMC (m/s^3) to volts (docs/model.md)"
     )
     square_lambda: bool = gain(
         True, "", "bool", doc="True: lambda^2 in eqs 18/24 (the paper); False: the ablation"
@@ -95,7 +101,7 @@ class PISMCGains:
 
 
 class PISMC(BaseController):
-    """PI sliding-mode controller (eqs 18, 24, 25; MODEL.md section 4).
+    """PI sliding-mode controller (eqs 18, 24, 25; the module docstring).
 
     :param lpf_cutoff_hz: position low-pass cut-off, Hz (100).
     :param lam: lambda, the law uses l2 = lam^2 (10 -> 100 1/s).

@@ -1,6 +1,7 @@
 """Traditional integral sliding-mode control with model-based equivalent control.
 
-The design the paper compares against (MODEL.md section 4; Slotine's integral surface).
+The design the paper compares against (Slotine's integral surface; the docs' model page,
+docs/model.md, "The controllers, as implemented").
 The third-order model of the muscle, from eq 4 differentiated once with eq 15:
 
 .. math::
@@ -43,23 +44,27 @@ and pressure; ``a = eq 4 (x, v, P) + d / M`` from its state. Why a model-based o
 and not a kinematic one (a linear observer or filtered differentiator on the position
 alone): ``f`` contains ``-(c + mu Pg) a / M``, about -3000 1/s times the acceleration on
 the reconstructed plant, i.e. the equivalent control cancels the muscle's stiff
-mechanical damping (eigenvalue about -3200 1/s, at the 1 kHz loop's Nyquist rate). A
-kinematic estimate of ``a`` is either too noisy (every m/s^2 of error costs about 0.7
-V) or too late, and a late cancellation of that damping is positive feedback: in
-scratch runs a triple-pole position observer needed 400 Hz poles on the IDEAL plant and
-diverged at lab fidelity at any bandwidth. Why the force state ``d``: without it a 15 %
-stiffness mismatch shows up as a spurious ``a = d / M`` of tens of m/s^2 at rest and
-the law drives the valve to full fill. ``d`` starts at the value that balances eq 4 on
-the first readings (episodes start at rest).
+mechanical damping (its eigenvalue of -3173 1/s at mid-stroke, tests/test_physics.py,
+lies at the 1 kHz loop's Nyquist rate). A kinematic estimate of ``a`` is either too
+noisy (every m/s^2 of error costs about 3000 / g = 0.7 V, with the input gain g = 4314
+m/s^3 per V at mid-stroke of tests/test_controllers.py) or too late, and a late
+cancellation of that damping is positive feedback. Why the force state ``d``: a
+stiffness error ``dk`` of the nominal model shows up at rest as a spurious acceleration
+``dk x / M`` (15 % at the paper's offset: 0.15 x 9.5 N/mm x 15.88 mm / 0.45 kg = 50
+m/s^2), which the equivalent control would turn into about 50 x 3000 / 4314 = 35 V, far
+beyond the valve's 2.5 V; ``d`` absorbs it. ``d`` starts at the value that balances eq 4
+on the first readings (episodes start at rest).
 
 Valve lag. The law wants the spool opening ``u_des = (nu - f) / g`` over the next
 period, but the spool follows the command through a first-order lag (109 Hz on the lab
 rig, unmodelled in the third-order model). The command is the one that brings the
 spool from its estimated opening ``u_s`` to ``u_des`` in one period,
 ``u = (u_des - d_s u_s) / (1 - d_s)``, ``d_s = exp(-2 pi f_v dt)`` (about 2 u_des - u_s
-at 109 Hz), clipped to +-u_max. Without it the law is unstable on the lab plant for
-the same reason as above: the lag times c/M is about 4 > 1. ``valve_bandwidth_hz =
-math.inf`` switches it (and the observer's lag) off.
+at 109 Hz), clipped to +-u_max. ``valve_bandwidth_hz = math.inf`` switches it (and the
+observer's lag) off. The inversion is not what keeps the law stable: on the lab rig the
+law tracks the paper's 1 Hz sine as closely without it (max error 0.55 mm after the
+first second either way), and the inversion raises the mean step-to-step change of the
+command from 0.019 to 0.033 V (``tests/test_controllers.py``, seed 0).
 
 Integral and anti-windup (Slotine and Li, sec. 7.1): ``int e`` starts at the value that
 puts the first state on the surface (s = 0) and, with ``reinit_on_jump``, is reset the
@@ -68,24 +73,16 @@ more than ``JUMP_M``). While the command is saturated the surface is moved throu
 current state (int e set so that s = 0) instead of integrating: this is back-calculation
 onto the surface, and leaves no residual s to be worked off at the rate K afterwards.
 
-Tuning (not on the five evaluation experiments): scratch runs on the lab-fidelity
-reconstructed plant over the training family ``pam_gym.references.random_reference``
-seeds 100-115 (6 s each), score ``J = mean over smooth references of max|e| (mm) + mean
-over step references of RMS e (mm) + mean |u_k - u_{k-1}| (V)``, errors for t >= 0.5 s
-(the same score as :mod:`pam_gym.controllers.pid`). Grids: lambda in {10 .. 200} 1/s, K in
-{0, 50, 200, 500} m/s^3, phi in {0.05, 0.2, 1} m/s^2 and the observer's pressure
-process noise in {2, 5, 20} Pa; then a robustness check with the plant (not the
-nominal model) changed: M x2, Cf -15 %, k +15 %, Ps -10 % (mean error score over ten of
-the references: 0.79 nominal, 0.79, 1.00, 0.78, 0.85 mm). J is flat for lambda 60-160
-(1.94-1.95) and K 200-500; lambda = 80, K = 200, phi = 0.2 has the least chatter of the
-flat region (J = 1.944, 0.022 V/step). K = 0 is slightly worse (J = 1.956: the
-boundary-layer term adds K/phi = 1000 1/s^2 of gain on s). The observer's pressure
-process noise matters little from 2 to 50 Pa (J 1.944-1.948) but the chatter grows
-with it (0.021-0.086 V/step); 5 Pa is kept. The velocity and force process noises were
-not searched (1e-4 m/s, 0.05 N; 0.01-0.3 N gave the same J within 0.1 %). Earlier
-variants of this design, without the force state, the valve-lag inversion or the
-surface anti-windup, were unstable or overshot in the same runs, which is why those
-three parts exist.
+Tuning, on the training family and never on the five evaluation experiments: grids
+over lambda in {10 .. 200} 1/s, K in {0, 50, 200, 500} m/s^3, phi in {0.05, 0.2, 1} m/s^2
+and the observer's pressure process noise in {2, 5, 20} Pa, scored on the lab-fidelity
+reconstructed plant over ``pam_gym.references.random_reference`` seeds 100-115 (6 s
+each) with the score J of :mod:`pam_gym.controllers.pid`. The score is flat over a wide
+region of lambda and K; lambda = 80, K = 200, phi = 0.2 is the point of that region whose
+command chatters least, and 5 Pa of pressure process noise keeps the chatter low. The
+velocity and force process noises were set, not searched. No command in the repository
+reruns the grids; ``pam-eval --controller smc`` scores the defaults and
+``pam-eval --controller smc --robustness N --out DIR`` scores them on perturbed plants.
 """
 
 from __future__ import annotations

@@ -286,11 +286,11 @@ def test_smc_f_and_g_match_the_derivative_of_eq_16(x: float, v: float, pg: float
     assert g_fill > 0 and g_vent > 0
 
 
-def test_smc_input_gain_at_mid_stroke_is_model_md_g0() -> None:
+def test_smc_input_gain_at_mid_stroke_is_the_nominal_g0() -> None:
     p = preset().as_array()
     x = PAPER_OFFSET_M
     _, g_fill, _ = third_order_model(x, 0.0, 0.0, equilibrium_pressure(x, p), p)
-    assert g_fill == pytest.approx(4314.0, rel=2e-3)  # MODEL.md section 2
+    assert g_fill == pytest.approx(4314.0, rel=2e-3)  # docs/model.md, check figures
 
 
 def test_smc_observer_error_dynamics_are_stable_and_start_at_rest() -> None:
@@ -413,3 +413,34 @@ def test_import_controllers_does_not_import_torch() -> None:
                          check=True)
     assert out.stdout.strip() == "False"
     assert {"ppo", "sac", "td3"} <= set(controllers.available())
+
+
+def _smc_on_the_lab_1_hz_sine(**gains: float) -> tuple[float, float]:
+    """(max |x - x_D| after 1 s, m; mean |u_k - u_{k-1}|, V) of the SMC on a 3 s, 1 Hz
+    paper sine at lab fidelity, seed 0."""
+    from pam_gym.references import PAPER_AMPLITUDE_M, sine
+
+    env = gym.make("PAM-Track-v0", reference=sine(PAPER_OFFSET_M, PAPER_AMPLITUDE_M, 1.0, 3.0),
+                   disable_env_checker=True)
+    ctrl = controllers.make("smc", **gains)
+    ctrl.reset(dt_s=DT, observation_space=env.observation_space, action_space=env.action_space)
+    obs, info = env.reset(seed=0)
+    errors, volts = [], []
+    while True:
+        obs, _, terminated, truncated, info = env.step(ctrl.act(obs))
+        volts.append(info["voltage"])
+        if info["t"] >= 1.0:
+            errors.append(abs(info["x"] - info["x_ref"]))
+        if terminated or truncated:
+            break
+    return max(errors), float(np.abs(np.diff(volts)).mean())
+
+
+def test_smc_tracks_as_closely_without_its_valve_lag_inversion_which_adds_chatter() -> None:
+    """What the SMC module docstring says of the valve-lag inversion, on the lab rig."""
+    err_with, du_with = _smc_on_the_lab_1_hz_sine()
+    err_without, du_without = _smc_on_the_lab_1_hz_sine(valve_bandwidth_hz=math.inf)
+    assert err_with == pytest.approx(0.55e-3, rel=0.02)
+    assert err_without == pytest.approx(0.55e-3, rel=0.02)
+    assert du_with == pytest.approx(0.033, rel=0.05)
+    assert du_without == pytest.approx(0.019, rel=0.05)
