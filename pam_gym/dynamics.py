@@ -4,21 +4,23 @@ State ``[x, v, P, u_spool]``: contraction (m), contraction rate (m/s), absolute 
 pressure (Pa) and the valve spool's opening expressed as the command it realises (V).
 
 Integrator: classical RK4 with the valve command held (zero-order hold) over each
-control period, split into ``n_sub`` equal sub-steps, the pressure clamped to
-[Patm, Ps] after each sub-step (MODEL.md section 1). Why RK4 and 0.5 ms: the plant is
-stiff in its mechanical mode (eigenvalue about -3173 1/s at mid-stroke, up to about -4050
-1/s at supply pressure), which caps the stable RK4 step at 0.69 ms over the workspace, so
-RK4 at 1 ms diverges; two 0.5 ms sub-steps per 1 ms sample are stable everywhere and
-match a tight LSODA solution to about 10 nm and well under 1 Pa
-(tests/test_integrator.py). The sub-step also follows the plant: its fastest mode is
-the mass on the damping b = c + mu (Ps - Patm) and on the stiffness k_eff = k (spring)
-+ Ps A^2 / V (the air column) + Pg |dA/dx| (the shrinking area), bounded by
-``b / 2M + sqrt((b / 2M)^2 + k_eff / M)`` whether the mode is real or oscillatory, so a
-lighter, stiffer or more damped plant gets shorter sub-steps (:func:`max_stable_substep`;
-``geometry_fixed``'s mu = 15.1 mm s needs 7 per millisecond, a spring of 1e7 N/m 4), never
-more than 75 % of RK4's stability limit. A plant that would need more than
-:data:`MAX_SUBSTEPS` sub-steps per control period is refused (:func:`substeps_for`):
-it could only be simulated frozen or hours slow.
+control period, split into ``n_sub`` equal sub-steps, the pressure clamped to [Patm, Ps]
+after each sub-step (the valve can do neither). Why RK4 and 0.5 ms: the plant is stiff
+in its mechanical mode (eigenvalue about -3173 1/s at mid-stroke, up to about -4050 1/s
+at supply pressure), which caps the stable RK4 step at 0.69 ms over the workspace (both
+in tests/test_physics.py), so RK4 at 1 ms diverges; two 0.5 ms sub-steps per 1 ms sample
+are stable everywhere and match a tight LSODA solution to within 20 nm and 0.1 Pa at
+every sample of the paper's references (about 10 nm at worst, on the step:
+tests/test_integrator.py). The sub-step also follows the plant: its fastest mode is the
+mass on the damping b = c + mu (Ps - Patm) and on the stiffness
+k_eff = k (spring) + Ps A^2 / V (the air column) + Pg |dA/dx| (the shrinking area),
+bounded by ``b / 2M + sqrt((b / 2M)^2 + k_eff / M)`` whether the mode is real or
+oscillatory, so a lighter, stiffer or more damped plant gets shorter sub-steps
+(:func:`max_stable_substep`;
+``geometry_fixed``'s mu = 15.1 mm s needs 7 per millisecond, a spring of 1e7 N/m 4:
+tests/test_physics.py), never more than 75 % of RK4's stability limit. A plant that
+would need more than :data:`MAX_SUBSTEPS` sub-steps per control period is refused
+(:func:`substeps_for`): it could only be simulated frozen or hours slow.
 The spool's first-order lag is integrated exactly: within a sub-step of length h the
 spool is u_cmd + (u0 - u_cmd) exp(-t / tau), evaluated at the RK4 stage times.
 """
@@ -93,7 +95,7 @@ def _rk4_substep(x, v, P, ua, um, ub, h, p, bias):
     x = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
     v = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     P = P + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
-    return x, v, min(max(P, p[PATM]), p[PS])  # clamp: MODEL.md section 1
+    return x, v, min(max(P, p[PATM]), p[PS])  # clamp to [Patm, Ps]: the valve can do neither
 
 
 @njit(cache=True)
@@ -140,7 +142,7 @@ def fastest_rate(p: np.ndarray) -> float:
     (spring, air column at supply pressure, area change), A and V taken at x = 0 where
     A is largest and V smallest, ``|A'| = 6 L0 / (4 pi n^2)``. Both roots of
     ``M s^2 + b s + k_eff`` lie within ``b / 2M + sqrt((b / 2M)^2 + k_eff / M)``; for
-    ``reconstructed`` that is 4086 1/s against the Jacobian's 4038 at supply pressure.
+    ``reconstructed`` that is 4088 1/s against the Jacobian's 4038 at supply pressure.
 
     :param p: packed parameters.
     """

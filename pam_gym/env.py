@@ -55,11 +55,12 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     fills it from a supply or vents it to atmosphere. The task is the paper's ("Robust
     control law for pneumatic artificial muscles"): make the contraction ``x`` follow a
     reference ``x_D(t)`` (a sine, 7th-order point-to-point moves, a step, or a random
-    trajectory) with the valve command as the only input. The plant is the corrected
-    model of MODEL.md section 1 (eqs 1-16: McKibben geometry and force, isothermal
-    chamber, orifice flow); by default ("lab" fidelity) it sits in a model of the
-    paper's rig: 1 kHz loop, 109 Hz valve spool lag, quantised and noisy position and
-    pressure sensors. Units are SI internally; the observation is scaled to order one.
+    trajectory) with the valve command as the only input. The plant is the paper's
+    model (eqs 1-16: McKibben geometry and force, isothermal chamber, orifice flow) with
+    its misprints corrected, as the docs' model page (docs/model.md) lists them; by
+    default ("lab" fidelity) it sits in a model of the paper's rig: 1 kHz loop, 109 Hz
+    valve spool lag, quantised and noisy position and pressure sensors. Units are SI
+    internally; the observation is scaled to order one.
 
     ## Action Space
 

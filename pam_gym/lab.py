@@ -1,8 +1,9 @@
 """The lab around the plant: valve spool lag and the sensors' noise and resolution.
 
-Fidelity ``lab`` (the default) models the paper's rig (MODEL.md section 3); ``ideal``
-switches every element off and leaves exactly the plant of section 1 with noise-free,
-unquantised measurements. Each element is a field and can be switched on its own
+Fidelity ``lab`` (the default) models the paper's rig (the docs' model page,
+docs/model.md, "The lab around the plant"); ``ideal`` switches every element off and
+leaves exactly the plant with noise-free, unquantised measurements. Each element is a
+field and can be switched on its own
 (``LabConfig.lab().replace(valve_bandwidth_hz=math.inf)``).
 
 Where the default figures come from:
@@ -14,15 +15,19 @@ valve spool lag               109 Hz         Enfield LS-V05s bandwidth (paper, S
 command saturation            +-2.5 V        paper; the action space maps [-1, 1] onto it
 position quantum              9.69 um        SP2-12 pot, 317.5 mm over 0-10 V, read by a
                                              16-bit +-10 V DAQ (PCI-6221): 20 V / 2^16 per code
-position noise (1 sigma)      3.5 um         calibrated against Table 4's steady-state errors:
+position noise (1 sigma)      3.5 um         calibrated once, for all experiments, against
+                                             Table 4's two steady-state errors (0.05 mm):
                                              the value on a 0-8 um grid for which PISMC on
-                                             the reconstructed plant gives both figures
-                                             closest to 0.05 mm (mean squared log ratio over
-                                             seeds 0-9: 0.042 and 0.055 mm), once, for all
-                                             experiments
+                                             the reconstructed plant gives both closest to
+                                             0.05 mm over seeds 0-9 (mean squared log ratio)
 pressure quantum              47.7 Pa        MPX5700GP, 6.4 mV/kPa, on the same DAQ
-pressure noise (1 sigma)      300 Pa         "a few tenths of a kPa" (MODEL.md section 3)
+pressure noise (1 sigma)      300 Pa         "a few tenths of a kPa": the transducer's order
+                                             of magnitude
 ============================  =============  =================================================
+
+At the calibrated noise, ``pam-eval --controller pismc --seeds 10 --experiments poly7_rest
+step`` gives steady-state errors of 0.042 +- 0.006 mm and 0.055 +- 0.003 mm (mean +-
+sample std over seeds 0-9). No command in the repository reruns the grid itself.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ _PRESSURE_PA_PER_VOLT = 1e3 / 6.4e-3  # MPX5700GP: 6.4 mV/kPa
 
 @dataclass(frozen=True)
 class LabConfig:
-    """Switchable elements of the rig around the plant (MODEL.md section 3).
+    """Switchable elements of the rig around the plant (the module's table).
 
     :param valve_bandwidth_hz: first-order spool lag cut-off, Hz; ``math.inf`` = no lag.
     :param position_noise_m: white noise on the position reading, 1 sigma, m.
@@ -80,7 +85,7 @@ class LabConfig:
 
     @classmethod
     def ideal(cls) -> LabConfig:
-        """No valve lag, exact measurements: exactly MODEL.md section 1."""
+        """No valve lag, exact measurements: the plant alone."""
         return cls(math.inf, 0.0, 0.0, 0.0, 0.0)
 
     def replace(self, **changes: float) -> LabConfig:

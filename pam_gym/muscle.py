@@ -35,8 +35,8 @@ def volume(x: float, p: np.ndarray) -> float:
 def force_area(x: float, p: np.ndarray) -> float:
     """Force area A = -dV/dL = (3 L^2 - b^2) / (4 pi n^2), m^2 (eq 3).
 
-    The muscle pulls with F = Pg * A (virtual work with gauge pressure, MODEL.md
-    section 1); ``dV/dt = A v`` (eq 14, since dL/dt = -v).
+    The muscle pulls with F = Pg * A (virtual work with gauge pressure: no force at
+    atmospheric pressure, docs/model.md); ``dV/dt = A v`` (eq 14, since dL/dt = -v).
 
     :param x: contraction, m.
     """

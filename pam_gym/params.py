@@ -1,6 +1,7 @@
 """Plant parameters: the muscle, the air and the valve, as validated frozen dataclasses.
 
-The presets are those of MODEL.md section 2. Fields keep the paper's symbols (``M``,
+The presets, and why they differ from the paper's printed values, are on the docs' model
+page (docs/model.md, "Parameter presets"). Fields keep the paper's symbols (``M``,
 ``L0``, ``b``, ...) so that an override reads like the paper
 (``gym.make("PAM-Track-v0", params={"M": 0.9})``); every field's unit is in its
 docstring. All values are SI: m, kg, s, Pa (absolute unless the name says gauge), K, V.
@@ -32,12 +33,12 @@ def _doc(text: str) -> Any:
 
 @dataclass(frozen=True)
 class PAMParams:
-    """Physical parameters of the muscle, the air and the valve (MODEL.md section 2).
+    """Physical parameters of the muscle, the air and the valve (docs/model.md).
 
-    Derived gas constants ``C1``, ``C2``, ``Cr`` follow the standard forms of MODEL.md
-    section 1 (the paper's eq 11 and Table 2 print typos). The set is validated once, at
-    construction: a physically impossible value raises ``ValueError`` naming the field,
-    the constraint and what to do.
+    Derived gas constants ``C1``, ``C2``, ``Cr`` follow the standard forms (the paper's
+    eq 11 and Table 2 print typos; docs/model.md, "Every deviation from the paper").
+    The set is validated once, at construction: a physically impossible value raises
+    ``ValueError`` naming the field, the constraint and what to do.
     """
 
     M: float = _doc("moving mass of the free end, kg (eq 4)")
@@ -59,7 +60,7 @@ class PAMParams:
     def __post_init__(self) -> None:
         _validate(self)
 
-    # --- derived constants (MODEL.md section 1) --------------------------------------
+    # --- derived constants (eqs 8-10, standard forms) ---------------------------------
     @property
     def C1(self) -> float:
         """Choked-flow constant sqrt(g/R (2/(g+1))^((g+1)/(g-1))), sqrt(kg K / J) (eq 9)."""
@@ -187,7 +188,7 @@ _RECONSTRUCTED: dict[str, float] = {
     "u_max": 2.5,
 }
 
-#: Preset values, SI (MODEL.md section 2). ``paper_as_printed`` is kept so that it can be
+#: Preset values, SI (docs/model.md). ``paper_as_printed`` is kept so that it can be
 #: refused with the reason: it violates b > L0.
 PRESETS: dict[str, dict[str, float]] = {
     "reconstructed": dict(_RECONSTRUCTED),
@@ -206,7 +207,7 @@ PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
 
 
 def preset(name: str = "reconstructed") -> PAMParams:
-    """Build a named preset of MODEL.md section 2.
+    """Build a named preset (docs/model.md, "Parameter presets").
 
     :param name: ``reconstructed`` (default), ``geometry_fixed`` or ``paper_as_printed``
         (which is refused: it violates b > L0).

@@ -1,6 +1,7 @@
 """Reference trajectories x_D(t) with analytic velocity, acceleration and jerk.
 
-Every reference, from the paper's five experiments (MODEL.md section 5) to the randomised
+Every reference, from the paper's five experiments (docs/model.md, "The five
+experiments and their scoring") to the randomised
 training family, is ONE representation that plain Python and numba-compiled batched code
 evaluate with the same kernel, :func:`evaluate_reference`:
 
@@ -309,7 +310,7 @@ def sine(
 
 
 def poly7_transition_coefs(x_from: float, x_to: float, T: float) -> NDArray[np.float64]:
-    """Local-time coefficients (8,) of the 7th-order transition of MODEL.md section 5.
+    """Local-time coefficients (8,) of the paper's 7th-order transition.
 
     .. math:: x(\\tau) = x_{from} + (x_{to} - x_{from}) (35u^4 - 84u^5 + 70u^6 - 20u^7),
               \\quad u = \\tau / T
@@ -356,7 +357,7 @@ def poly7_moves(
     hold_start_s: float = 0.0,
     name: str = "poly7_moves",
 ) -> Reference:
-    """Point-to-point moves with 7th-order transitions (MODEL.md section 5).
+    """Point-to-point moves with 7th-order transitions (:func:`poly7_transition_coefs`).
 
     Hold ``setpoints_m[0]`` for ``hold_start_s``, then for each next setpoint: transition
     over ``transition_s``, rest ``rest_s``. Zero-length segments are omitted; the reference
@@ -464,7 +465,7 @@ def smooth_spline(
     return Reference(name, t, coefs, np.zeros((0, 3)))
 
 
-# --- the five paper experiments (MODEL.md section 5, Table 4) --------------------------
+# --- the five paper experiments (Table 4) -------------------------------------------
 _PAPER_BUILDERS: dict[str, Callable[[], Reference]] = {
     "sine_0.5hz": lambda: sine(PAPER_OFFSET_M, PAPER_AMPLITUDE_M, 0.5, 10.0, name="sine_0.5hz"),
     "sine_1hz": lambda: sine(PAPER_OFFSET_M, PAPER_AMPLITUDE_M, 1.0, 6.0, name="sine_1hz"),
@@ -615,7 +616,7 @@ def make_reference(ref: str | Reference, rng: np.random.Generator | None = None)
     """Resolve a reference id from REFERENCE_IDS, or pass a Reference through.
 
     :param ref: ``"sine_0.5hz"``, ``"sine_1hz"``, ``"poly7"``, ``"poly7_rest"``, ``"step"``
-        (MODEL.md section 5), ``"random"`` (:func:`random_reference`), or a Reference
+        (the paper's experiments), ``"random"`` (:func:`random_reference`), or a Reference
     :param rng: generator for ``"random"`` (required there, ignored otherwise)
     """
     if isinstance(ref, Reference):

@@ -17,7 +17,7 @@ from pam_gym._index import C1, C2, CF, CR, GAMMA, KAV, PATM, PS, T
 __all__ = ["R_LINEAR", "psi", "mass_flow", "spool_decay"]
 
 #: Above this pressure ratio eq 10 is replaced by a straight line to zero at r = 1: its
-#: slope is infinite at r -> 1, which makes explicit integration ring (MODEL.md section 1).
+#: slope is infinite at r -> 1, which makes explicit integration ring (docs/model.md).
 R_LINEAR = 0.995
 
 
@@ -33,7 +33,7 @@ def psi(pu: float, pd: float, p: np.ndarray) -> float:
     """Area-normalised mass flow Psi(Pu, Pd), kg/(s m^2) (eqs 8-10).
 
     Choked (eq 9) for Pd/Pu <= Cr, unchoked (eq 10) above, 0 when Pu <= Pd, and for
-    Pd/Pu > 0.995 the straight line from Psi(0.995) to 0 at r = 1 (MODEL.md section 1).
+    Pd/Pu > 0.995 the straight line from Psi(0.995) to 0 at r = 1 (see ``R_LINEAR``).
 
     :param pu: upstream absolute pressure, Pa. :param pd: downstream absolute pressure, Pa.
     """

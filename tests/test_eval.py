@@ -184,7 +184,7 @@ def test_tables_show_the_paper_figure_and_the_ratio() -> None:
 
 
 def test_pismc_reproduces_table_4_within_25_percent_at_lab_fidelity() -> None:
-    """Depends on the controllers' calibration (MODEL.md section 4: G = 1e-3)."""
+    """Depends on the controllers' calibration (PISMC's G = 1e-3, docs/model.md)."""
     f = ev.evaluate(["pismc"], seeds=1, fidelity="lab", progress=False).set_index("experiment")
     assert (f["status"] == "ok").all(), f["error"].tolist()
     measured, paper = {}, {}

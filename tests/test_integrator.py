@@ -5,8 +5,8 @@ Closed loop, each paper reference: every 1 ms the command is computed from the T
 of the fixed-step solution by a simple stable law (see ``_command``); the
 same command sequence then drives the reference solver, which integrates each 1 ms
 zero-order-hold interval separately from its own previous state. Both solutions are
-compared at every sample: within 1 um in position and 10 Pa in pressure (MODEL.md section
-2 promises a few nm).
+compared at every sample: within 20 nm in position and 0.1 Pa in pressure (the largest
+errors, on the step, are about 10 nm and 0.04 Pa).
 """
 
 import math
@@ -27,15 +27,15 @@ N_SUB, H_SUB = substeps_for(PERIOD_S)
 
 KP_V_PER_M = 1000.0  # position feedback: 1 V per mm of error
 KQ_V_PER_PA = 3e-5  # pressure feedback to the static holding pressure: 1 V per 33 kPa
-SPOOL_BANDWIDTH_HZ = 109.0  # LS-V05s (MODEL.md section 3)
+SPOOL_BANDWIDTH_HZ = 109.0  # LS-V05s (the lab default)
 
 # Simulated windows, s: long enough for the step at 0.5 s, for the first poly7 transition
 # (0.5-3.0 s) and the turn-around after it, and for poly7_rest's whole 10 s rest and the
 # start of its return transition at 13 s.
 WINDOW_S = {"sine_0.5hz": 2.0, "sine_1hz": 2.0, "poly7": 3.5, "poly7_rest": 14.0, "step": 2.0}
 
-MAX_POSITION_ERROR_M = 1e-6
-MAX_PRESSURE_ERROR_PA = 10.0
+MAX_POSITION_ERROR_M = 20e-9
+MAX_PRESSURE_ERROR_PA = 0.1
 
 RTOL = 1e-10
 ATOL = np.array([1e-13, 1e-11, 1e-6, 1e-12])  # m, m/s, Pa, V
@@ -101,13 +101,13 @@ def _assert_match(fixed: np.ndarray, exact: np.ndarray, commands: np.ndarray) ->
 
 
 @pytest.mark.parametrize("ref_id", PAPER_REFERENCE_IDS)
-def test_fixed_step_matches_lsoda_within_1_um_and_10_pa_on_paper_reference(ref_id: str) -> None:
+def test_fixed_step_matches_lsoda_within_20_nm_and_0_1_pa_on_paper_reference(ref_id: str) -> None:
     commands, fixed = _closed_loop_fixed_step(ref_id, spool_half=0.0)
     exact = _reference_solution(fixed[0], commands, spool_tau_s=0.0)
     _assert_match(fixed, exact, commands)
 
 
-def test_fixed_step_with_spool_lag_matches_lsoda_within_1_um_and_10_pa() -> None:
+def test_fixed_step_with_spool_lag_matches_lsoda_within_20_nm_and_0_1_pa() -> None:
     spool_tau_s = 1.0 / (2.0 * math.pi * SPOOL_BANDWIDTH_HZ)
     spool_half = spool_decay(H_SUB / 2.0, SPOOL_BANDWIDTH_HZ)  # exp(-h / (2 tau))
     commands, fixed = _closed_loop_fixed_step("sine_1hz", spool_half)

@@ -126,7 +126,7 @@ def test_air_used_integrates_the_fill_flow_only() -> None:
         m.air_used_g(u, pr[:-1], DT, p)
 
 
-def test_experiments_match_model_md_section_5() -> None:
+def test_experiments_match_the_documented_windows() -> None:
     assert EXPERIMENT_IDS == ("sine_0.5hz", "sine_1hz", "poly7", "poly7_rest", "step")
     starts = {e: EXPERIMENTS[e].max_error_from_s for e in EXPERIMENT_IDS}
     assert starts == {"sine_0.5hz": 2.0, "sine_1hz": 1.0, "poly7": 0.5,

@@ -1,4 +1,4 @@
-"""Parameter presets and their validation (MODEL.md sections 1 and 2)."""
+"""Parameter presets and their validation (docs/model.md, "Parameter presets")."""
 
 import dataclasses
 import math
@@ -12,7 +12,7 @@ from pam_gym.params import PARAM_INDEX, PRESET_NAMES, PAMParams, preset, resolve
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(PAMParams))
 
-# MODEL.md section 2, column `reconstructed`, in SI.
+# docs/model.md, "Parameter presets", column `reconstructed`, in SI.
 RECONSTRUCTED_SI = {
     "M": 0.45,
     "L0": 203.2e-3,
@@ -39,7 +39,7 @@ def test_reconstructed_is_the_default() -> None:
     assert resolve_params("reconstructed") == default
 
 
-def test_reconstructed_has_the_values_of_model_md_table() -> None:
+def test_reconstructed_has_the_values_of_the_presets_table() -> None:
     p = preset("reconstructed")
     assert set(RECONSTRUCTED_SI) == set(FIELD_NAMES)
     for name, value in RECONSTRUCTED_SI.items():
@@ -63,7 +63,7 @@ def test_geometry_fixed_has_table_mu_15_1e_3_and_cf_0_28() -> None:
             assert getattr(fixed, name) == getattr(preset(), name), name
 
 
-def test_preset_names_are_the_three_of_model_md() -> None:
+def test_preset_names_are_the_three_documented_ones() -> None:
     assert set(PRESET_NAMES) == {"reconstructed", "geometry_fixed", "paper_as_printed"}
 
 
@@ -76,7 +76,7 @@ def test_paper_as_printed_is_refused_naming_b_l0_and_the_negative_volume() -> No
     assert re.search(r"\bL0 = 203\.2 mm", msg), msg
     match = re.search(r"V\(L0\) = (-?[0-9.]+(?:e[-+]?\d+)?) cm\^3", msg)
     assert match, msg
-    # MODEL.md section 2: as printed, V(L0) = -660 cm^3.
+    # docs/model.md: as printed, V(L0) = -660 cm^3.
     assert float(match.group(1)) == pytest.approx(-660.0, rel=2e-3)
 
 

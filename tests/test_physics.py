@@ -1,7 +1,7 @@
-"""The plant of MODEL.md section 1 against the check figures of section 2.
+"""The plant against the check figures of the docs' model page (docs/model.md).
 
-Every figure is computed by the package's compiled physics and compared with MODEL.md's
-number (relative tolerances of 0.1-0.5 % where MODEL.md rounds) or with a closed form
+Every figure is computed by the package's compiled physics and compared with the page's
+number (relative tolerances of 0.1-0.5 % where the page rounds) or with a closed form
 written out here.
 """
 
@@ -15,10 +15,11 @@ from pam_gym.dynamics import (
     advance,
     derivative,
     equilibrium_pressure,
+    fastest_rate,
     substeps_for,
 )
 from pam_gym.muscle import acceleration, force, force_area, volume
-from pam_gym.params import _workspace_max, preset
+from pam_gym.params import _workspace_max, preset, resolve_params
 from pam_gym.references import PAPER_HIGH_M, PAPER_LOW_M, PAPER_OFFSET_M
 from pam_gym.valve import R_LINEAR, mass_flow, psi, spool_decay
 
@@ -91,7 +92,7 @@ def test_volume_at_rest_length_is_63_8_cm3() -> None:
 
 
 def test_force_area_at_rest_length_is_2465_mm2() -> None:
-    # MODEL.md rounds to 2465 mm^2; eq 3 with b = 225 mm, n = 1.538 gives 2464.1 mm^2.
+    # docs/model.md rounds to 2465 mm^2; eq 3 with b = 225 mm, n = 1.538 gives 2464.1 mm^2.
     assert force_area(0.0, PA) * 1e6 == pytest.approx(2465.0, rel=1e-3)
 
 
@@ -369,6 +370,9 @@ def test_friction_heavy_plant_gets_substeps_within_rk4_stability() -> None:
     rate = (1.31e3 + 15.1e-3 * 340e3) / 0.45
     assert h * rate <= 0.75 * 2.7853 + 1e-12 and n == 7
     assert substeps_for(1e-3, preset().as_array()) == (2, 0.5e-3)
+    assert substeps_for(1e-3, resolve_params({"k": 1e7}).as_array())[0] == 4  # a stiff spring
+    # the bound on the fastest mode, against the Jacobian's 4038 1/s at supply pressure
+    assert fastest_rate(preset().as_array()) == pytest.approx(4088.0, rel=1e-3)
     # and the plant driven with full fill, then full vent, stays finite and in range
     state = np.array([0.0, 0.0, preset("geometry_fixed").Patm, 0.0])
     for k in range(3000):

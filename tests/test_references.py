@@ -1,4 +1,4 @@
-"""Reference trajectories: the paper's five experiments (MODEL.md section 5), the
+"""Reference trajectories: the paper's five experiments (docs/model.md), the
 constructors, the evaluation kernel and the randomised training family."""
 
 import math
