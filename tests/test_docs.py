@@ -51,7 +51,7 @@ def markdown_files(root: Path, tracked: set[str] | None) -> list[str]:
         found = {p.relative_to(root).as_posix() for p in (root / "docs").rglob("*.md")}
     if (root / "README.md").is_file():
         found.add("README.md")
-    return sorted(found)
+    return sorted(p for p in found if (root / p).is_file())
 
 
 def link_targets(text: str) -> list[str]:
@@ -68,8 +68,8 @@ def broken_links(root: Path, tracked: set[str] | None = None) -> list[str]:
 
     External links (``https:``, ``mailto:`` ...) and links within the page (``#anchor``)
     are skipped; the anchor and query of a relative link are dropped, its path must be a
-    file or folder of the repository (tracked, when ``tracked`` is given) and must not
-    leave it.
+    file or folder on disk, tracked by git when ``tracked`` is given, and must not leave
+    the repository.
     """
     tracked_dirs = None
     if tracked is not None:
@@ -94,12 +94,11 @@ def broken_links(root: Path, tracked: set[str] | None = None) -> list[str]:
             resolved = resolved.replace(os.sep, "/")
             if resolved == ".." or resolved.startswith("../"):
                 bad.append(f"{md}: {target} (outside the repository)")
-            elif tracked is not None:
-                if resolved not in tracked and resolved not in tracked_dirs:
-                    why = "not tracked by git" if (root / resolved).exists() else "missing"
-                    bad.append(f"{md}: {target} ({why})")
             elif not (root / resolved).exists():
                 bad.append(f"{md}: {target} (missing)")
+            elif (tracked is not None and resolved not in tracked
+                  and resolved not in tracked_dirs):
+                bad.append(f"{md}: {target} (not tracked by git)")
     return bad
 
 
@@ -121,7 +120,11 @@ def test_the_link_check_finds_missing_untracked_outside_and_absolute_targets(tmp
     )
     (tmp_path / "docs" / "sub" / "index.md").write_text("[up](../figure.png) [new](new.md)\n")
     (tmp_path / "docs" / "sub" / "new.md").write_text("untracked\n")
-    tracked = {"README.md", "docs/figure.png", "docs/sub/page.md", "docs/sub/index.md"}
+    (tmp_path / "docs" / "gone.md").write_text("[here](sub/page.md)\n")
+    # Tracked but deleted in the working tree: a missing target, and not a page to read.
+    tracked = {"README.md", "docs/figure.png", "docs/sub/page.md", "docs/sub/index.md",
+               "docs/gone.md", "docs/deleted.md", "docs/deleted.png"}
+    (tmp_path / "docs" / "sub" / "page.md").write_text("[x](../deleted.png)\n")
     assert sorted(broken_links(tmp_path, tracked)) == sorted([
         "README.md: docs/missing.md (missing)",
         "README.md: docs/missing.png (missing)",
@@ -130,6 +133,7 @@ def test_the_link_check_finds_missing_untracked_outside_and_absolute_targets(tmp
         "README.md: docs/absent.svg (missing)",
         "README.md: docs/also-missing.md (missing)",
         "docs/sub/index.md: new.md (not tracked by git)",
+        "docs/sub/page.md: ../deleted.png (missing)",
     ])
     # Outside a checkout the files on disk count.
     assert "docs/sub/index.md: new.md (missing)" not in broken_links(tmp_path, None)
