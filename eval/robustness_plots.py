@@ -167,11 +167,12 @@ def worst_cases(frame: pd.DataFrame, study: Study) -> list[Case]:
 
 def plot_worst(traces: list[Any], experiment: str, study: Study) -> Figure:
     """:func:`pam_gym.eval.plots.plot_experiment` of each controller's worst trace; the
-    legend names the point (:meth:`pam_gym.eval.studies.Study.point_label`)."""
+    title names what a point is and the legend which point it was
+    (``Study.point_name`` and ``Study.point_label`` of :mod:`pam_gym.eval.studies`)."""
     from pam_gym.eval.plots import plot_experiment
 
     return plot_experiment(traces, get_experiment(experiment),
-                           f"each controller's worst case, {study.fidelity} rig")
+                           f"each controller's worst {study.point_name}, {study.fidelity} rig")
 
 
 @singledispatch

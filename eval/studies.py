@@ -154,9 +154,14 @@ class Study(ABC):
     def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
         """(plant, lab, noise seed) of a point (module docs, "Seeds")."""
 
+    @property
+    @abstractmethod
+    def point_name(self) -> str:
+        """What a point is: ``sample``, or the swept quantity's name."""
+
     @abstractmethod
     def point_label(self, point: int) -> str:
-        """A point as a reader names it: ``#3`` (a sample), ``payload_kg = 0.9``."""
+        """A point in a legend: ``#3`` (a sample), or the swept value (``0.9``)."""
 
     @property
     @abstractmethod
@@ -234,6 +239,10 @@ class MonteCarloStudy(Study):
         params, lab = self.distribution.sample(rng, self.params, self.lab)
         return params, lab, _noise_seed(self.seed, point, 1)
 
+    @property
+    def point_name(self) -> str:
+        return "sample"
+
     def point_label(self, point: int) -> str:
         return "nominal" if point == NOMINAL_POINT else f"#{point}"
 
@@ -297,8 +306,12 @@ class SweepStudy(Study):
                                                        self.grid.values[point])
         return params, lab, _noise_seed(self.seed, 0, 2)
 
+    @property
+    def point_name(self) -> str:
+        return self.grid.name
+
     def point_label(self, point: int) -> str:
-        return f"{self.grid.name} = {self.grid.values[point]:.4g}"
+        return f"{self.grid.values[point]:.4g}"
 
     @property
     def title(self) -> str:

@@ -256,7 +256,7 @@ def test_every_sweep_quantity_sets_the_value_its_column_reads(name) -> None:
         others = {k: v for k, v in quantity_values(params, lab).items() if k != name}
         nominal = quantity_values(preset(), LabConfig.lab())
         assert others == {k: v for k, v in nominal.items() if k != name}
-    assert study.point_label(1) == f"{name} = 3"
+    assert (study.point_name, study.point_label(1)) == (name, "3")
 
 
 def test_a_supply_sweep_is_in_kpa_above_atmosphere() -> None:
