@@ -3,7 +3,7 @@
 - :func:`plot_distributions`: per experiment, the headline error of every sampled plant,
   a box per controller (box: quartiles; whiskers: 5th to 95th percentile; dots: every
   sample; diamond: the nominal plant); the number of failed cases under each name.
-- :func:`plot_sweep`: per experiment, the headline error against the swept parameter,
+- :func:`plot_sweep`: per experiment, the headline error against the swept quantity,
   one curve per controller; a failed case is a cross on the top edge; the dotted line
   is the nominal value.
 - :func:`plot_worst`: per experiment, each controller's worst sample re-run and drawn
