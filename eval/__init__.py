@@ -6,7 +6,7 @@
     frame = eval.evaluate(["pismc", "pid"], experiments=["step"], seeds=3)
     trace = eval.run_episode("pismc", "sine_1hz", seed=0)   # arrays for plots
 
-- :mod:`pam_gym.eval.experiments`: the experiments and their scoring windows (MODEL.md 5)
+- :mod:`pam_gym.eval.experiments`: the experiments and their scoring windows
 - :mod:`pam_gym.eval.paper`: the paper's Table 4 and the literature figures, as data
 - :mod:`pam_gym.eval.metrics`: the metrics, pure functions on arrays
 - :mod:`pam_gym.eval.runner`: the loop (``run_episode`` -> ``Trace``)
@@ -14,6 +14,7 @@
   and the scoring (``score``, ``summarize``)
 - :mod:`pam_gym.eval.plots`: Figures 3-8; :mod:`pam_gym.eval.report`: tables, report.md, results.csv
 - :mod:`pam_gym.eval.cli`: the ``pam-eval`` command
+- :mod:`pam_gym.eval.calibration`: the position-noise calibration against Table 4
 - :mod:`pam_gym.eval.robustness`: robustness studies (``run_study``; its docstring maps
   the modules: ``studies``, ``cases``, ``executors``, ``study_folder``, ``study_summary``,
   ``robustness_report``, ``robustness_plots``, ``robustness_cli``)

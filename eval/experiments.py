@@ -1,4 +1,6 @@
-"""The paper's five experiments and their scoring windows (MODEL.md section 5, Table 4).
+"""The paper's five experiments and their scoring windows (Table 4).
+
+The docs' model page, "The five experiments and their scoring", describes each.
 
 Each experiment names a reference of :mod:`pam_gym.references` and says which part of the
 run each Table 4 column is measured on. Times are seconds from the start of the episode

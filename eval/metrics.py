@@ -1,4 +1,7 @@
-"""Scoring metrics: pure functions on recorded arrays (MODEL.md section 5).
+"""Scoring metrics: pure functions on recorded arrays.
+
+The windows and figures are those of the docs' model page, "The five experiments and
+their scoring".
 
 Inputs are SI (s, m, V, Pa absolute); each function's name carries the unit of its
 result (mm, s, V, 1/s, g). The tracking error is ``e = x - x_D``: the TRUE contraction

@@ -1,7 +1,7 @@
 """The paper's measured figures (Table 4) and the literature it compares against, as data.
 
 Source: "Robust control law for pneumatic artificial muscles", Table 4 and the Results
-and Discussion sections; MODEL.md section 5. All figures in mm (or s) as printed.
+and Discussion sections. All figures in mm (or s) as printed.
 """
 
 from __future__ import annotations
@@ -69,4 +69,4 @@ LITERATURE: tuple[LiteratureFigure, ...] = (
     LiteratureFigure("Shen et al. [18]", "SMC", "max tracking error, 1 Hz sine", 1.5,
                      "sine_1hz"),
 )
-"""Literature figures cited in the paper's Discussion (MODEL.md section 5)."""
+"""Literature figures cited in the paper's Discussion."""

@@ -27,7 +27,8 @@ pressure noise (1 sigma)      300 Pa         "a few tenths of a kPa": the transd
 
 At the calibrated noise, ``pam-eval --controller pismc --seeds 10 --experiments poly7_rest
 step`` gives steady-state errors of 0.042 +- 0.006 mm and 0.055 +- 0.003 mm (mean +-
-sample std over seeds 0-9). No command in the repository reruns the grid itself.
+sample std over seeds 0-9); ``python -m pam_gym.eval.calibration`` reruns the grid
+(:mod:`pam_gym.eval.calibration`) and chooses 3.5 um.
 """
 
 from __future__ import annotations
