@@ -18,6 +18,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from pam_gym.episode import Episode, draw_episode, fill_noise
+from pam_gym.inputs import check_reset_options, check_seed, scalar_action
 from pam_gym.kernel import (
     BAD_ACTION,
     N_SIM,
@@ -27,6 +28,7 @@ from pam_gym.kernel import (
     NOISE_I,
     NONFINITE,
     TERMINATED,
+    TIME,
     TRUNCATED,
     X_REF,
     X,
@@ -42,9 +44,13 @@ from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
 from pam_gym.references import Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
-from pam_gym.settings import check_reset_options, resolve_reference_spec, resolve_settings
+from pam_gym.settings import resolve_reference_spec, resolve_settings
 
 __all__ = ["PAMTrackEnv"]
+
+# Status bits after which step must leave the fast path: the kernel's, and the episode's
+# end (the next step must be refused until reset).
+_ACT_ON = NEEDS_HANDLING | TERMINATED | TRUNCATED
 
 
 class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -68,6 +74,13 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     command ``u = a * u_max`` (u_max = 2.5 V): ``u > 0`` fills from the supply, ``u < 0``
     vents (eq 13). Finite actions outside [-1, 1] are clipped; NaN or inf raise
     ``ValueError``. The command is held over the control period (zero-order hold).
+
+    ``step`` also takes the action as a plain number, a list or tuple of one number, an
+    array of any real dtype (ints, float16/32/64) of shape (1,) or (), or anything with
+    ``__array__`` (a torch tensor). It refuses, before anything changes:
+    ``TypeError`` for what is not a real number (None, bools, strings, complex numbers,
+    dicts, arrays of dtype bool, str, complex or object holding such values);
+    ``ValueError`` for any other shape. ``pam_gym.inputs`` holds these checks.
 
     | Num | Action        | Min  | Max | Unit            |
     |-----|---------------|------|-----|-----------------|
@@ -123,6 +136,10 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
       contracted beyond its build. The nominal plant's workspace is 0 .. 37.8 mm, so this
       happens only to overridden or randomised plants driven hard.
     - A non-finite state raises ``pam_gym.errors.SimulationError`` (never NaN).
+    - After the episode ended (terminated or truncated) or a ``SimulationError``, every
+      ``step`` raises Gymnasium's ``ResetNeeded`` ("call reset() before step(): the
+      episode ended at t = 6 s ...") until ``reset()``: time never runs past the
+      reference's end.
 
     ## Arguments
 
@@ -156,7 +173,11 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     - ``random_duration_s``: length of random references, s (default 10).
 
     Reset options: ``reset(options={"reference": id_or_Reference})`` switches the
-    reference; the new one is kept for later resets.
+    reference; the new one is kept for later resets. ``options`` must be None or a dict
+    (else ``TypeError``) whose only key is ``"reference"`` (else ``ValueError``). The
+    seed of ``reset(seed=s)`` is an integer in [0, 2**63), a Python int or a numpy
+    integer; a bool or a float is a ``TypeError``, a negative or larger seed a
+    ``ValueError``. A refused ``reset`` changes nothing.
 
     ``info`` (for scoring only; a controller must not read it), at reset and every step:
     ``t`` (s), ``x`` (true contraction, m), ``x_dot`` (m/s), ``pressure`` (true absolute
@@ -214,6 +235,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         # reset, after an error, and when the noise block needs a refill.
         self._slow_next = True
         self._needs_reset = True
+        self._reset_why = "the env has not been reset since it was made"
         self._trace: TraceBuffer | None = None
         self._renderer: TrackRenderer | None = None
         self._last_frame_t = -math.inf
@@ -243,12 +265,18 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         """Start an episode (see Starting State); ``options={"reference": ...}`` switches it.
 
         :param seed: seeds ``np_random``; the same seed gives the same episode bit for bit.
+            An integer in [0, 2**63) (Python or numpy, not a bool) or None.
         :param options: ``{"reference": id or Reference}`` or None.
+        :raises TypeError: a seed that is not an integer, options that are not a dict.
+        :raises ValueError: a seed out of range, an unknown option or reference.
         """
+        seed = check_seed(seed)  # every check before anything changes
+        spec = self._ref_spec
+        options = check_reset_options(options)
+        if "reference" in options:
+            spec = resolve_reference_spec(options["reference"], self._settings.control_hz)
         super().reset(seed=seed)
-        new_ref = check_reset_options(options)
-        if new_ref is not None:
-            self._ref_spec = resolve_reference_spec(new_ref, self._settings.control_hz)
+        self._ref_spec = spec
         episode = draw_episode(self._settings, self._ref_spec, self.np_random, self._noise)
         self._start(episode)
         return self._obs.copy(), read_report(self._sim)[1]
@@ -258,18 +286,26 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply ``action`` over one control period; see the class docstring.
 
-        :param action: shape (1,), in [-1, 1] (clipped); NaN/inf raise ValueError.
+        :param action: shape (1,) or a plain number, in [-1, 1] (clipped).
+        :raises TypeError: the action is not a real number (see Action Space).
+        :raises ValueError: NaN or inf, or a shape other than (1,) or ().
+        :raises ResetNeeded: the env was not reset since it was made, since the episode
+            ended or since a SimulationError.
         :raises SimulationError: the integration became non-finite.
         """
+        # Fast path: a float array of shape (1,) (item() gives a Python float, ndim 1).
         try:
-            a = float(action.item())
-        except (AttributeError, ValueError):
-            a = _action_value(action)
+            a = action.item()
+        except Exception:  # noqa: BLE001 - anything else takes the checked path
+            a = scalar_action(action)
+        else:
+            if type(a) is not float or action.ndim != 1:
+                a = scalar_action(action)
         if self._slow_next:
             self._prepare_step()
         status = step_one(self._sim, self._p, self._breaks, self._coefs, self._sines,
                           self._noise, self._obs, a)
-        if status & NEEDS_HANDLING:
+        if status & _ACT_ON:
             self._handle_status(status, a)
         rew, info = read_report(self._sim)
         if self._trace is not None:
@@ -336,10 +372,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _prepare_step(self) -> None:
         if self._needs_reset:
-            raise ResetNeeded(
-                "call reset() before step(): the env has not been reset since it was made "
-                "or since a SimulationError"
-            )
+            raise ResetNeeded(f"call reset() before step(): {self._reset_why}")
         if self._sim[NOISE_I] >= NOISE_BLOCK:
             fill_noise(self.np_random, self._noise, self._has_noise)
             self._sim[NOISE_I] = 0.0
@@ -354,17 +387,18 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         if status & NONFINITE:
             self._needs_reset = True
             self._slow_next = True
+            self._reset_why = "the last step raised a SimulationError"
             raise simulation_error(self._sim)
-        if status & NOISE_EXHAUSTED:
+        if status & (TERMINATED | TRUNCATED):
+            t = float(self._sim[TIME])
+            self._reset_why = (
+                f"the episode ended at t = {t:g} s (" + (
+                    "terminated: x left the physical range" if status & TERMINATED else
+                    "truncated at the end of the reference"
+                ) + ")"
+            )
+            self._needs_reset = True
+            self._slow_next = True
+        elif status & NOISE_EXHAUSTED:
             self._slow_next = True  # refill right before the next step needs a row
 
-
-def _action_value(action: Any) -> float:
-    """Slow path of ``step``: any array-like of one number -> float."""
-    arr = np.asarray(action, dtype=np.float64)
-    if arr.size != 1:
-        raise ValueError(
-            f"action = {action!r} has shape {arr.shape}; PAM-Track-v0 takes one number, "
-            "shape (1,), in [-1, 1]"
-        )
-    return float(arr.reshape(-1)[0])

@@ -1,12 +1,12 @@
 """The validated settings of a ``PAM-Track-v0`` env, shared by the scalar and vector env.
 
 Both envs take the same constructor arguments (documented in
-:class:`pam_gym.env.PAMTrackEnv`) and the same reset options. :func:`resolve_settings`
-turns the arguments into one frozen :class:`TrackSettings`,
-:func:`resolve_reference_spec` checks a reference (constructor argument or reset option)
-and :func:`check_reset_options` the reset options, each raising ``ValueError`` that
-names the bad value, the constraint and the fix, so that a bad argument is refused
-when the env is made, never on a later step.
+:class:`pam_gym.env.PAMTrackEnv`). :func:`resolve_settings` turns the arguments into one
+frozen :class:`TrackSettings` and :func:`resolve_reference_spec` checks a reference
+(constructor argument or reset option), each raising ``ValueError`` that names the bad
+value, the constraint and the fix, so that a bad argument is refused when the env is
+made, never on a later step. What ``reset`` and ``step`` take (seeds, options, actions)
+is checked in :mod:`pam_gym.inputs`.
 """
 
 from __future__ import annotations
@@ -24,12 +24,11 @@ from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.observation import DEFAULT_REWARD_WEIGHTS
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.randomization import DomainRandomization, resolve_randomization
-from pam_gym.references import REFERENCE_IDS, Reference, make_reference
+from pam_gym.references import Reference, make_reference
 
 __all__ = [
     "MAX_CONTROL_HZ",
     "TrackSettings",
-    "check_reset_options",
     "resolve_reference_spec",
     "resolve_settings",
 ]
@@ -138,18 +137,3 @@ def resolve_reference_spec(reference: Any, control_hz: float) -> str | Reference
         )
     return ref
 
-
-def check_reset_options(options: Mapping[str, Any] | None) -> Any:
-    """The ``reference`` reset option, or None; any other key is refused.
-
-    :raises ValueError: unknown option keys.
-    """
-    if not options:
-        return None
-    unknown = sorted(set(options) - {"reference"})
-    if unknown:
-        raise ValueError(
-            f"unknown reset option(s) {', '.join(map(repr, unknown))}; the only option is "
-            "'reference' (an id of " + ", ".join(REFERENCE_IDS) + " or a Reference)"
-        )
-    return options.get("reference")

@@ -26,6 +26,7 @@ from gymnasium.vector.utils import batch_space
 from numba import njit
 
 from pam_gym.episode import Episode, draw_episode, fill_noise
+from pam_gym.inputs import check_reset_options, vector_actions, vector_seeds
 from pam_gym.kernel import (
     INFO_KEYS,
     N_SIM,
@@ -44,7 +45,7 @@ from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
 from pam_gym.references import Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
-from pam_gym.settings import check_reset_options, resolve_reference_spec, resolve_settings
+from pam_gym.settings import resolve_reference_spec, resolve_settings
 
 __all__ = ["PAMTrackVectorEnv", "MAX_RENDERED_ENVS"]
 
@@ -71,12 +72,20 @@ class PAMTrackVectorEnv(VectorEnv):
 
     - Autoreset: NEXT_STEP. An env that terminated or truncated is reset by the next
       ``step`` call, which returns its first observation with reward 0 and
-      terminated = truncated = False (its action is ignored).
+      terminated = truncated = False (its action is ignored). So no env's time runs
+      past its reference's end, and ``step`` never needs a ``reset`` between episodes.
     - Seeding: ``reset(seed=s)`` seeds env i with ``s + i``; ``seed`` may also be a list
       of ``num_envs`` seeds (ints or None). Each env draws from its own Generator:
-      random references, domain randomisation and sensor noise are per env.
+      random references, domain randomisation and sensor noise are per env. Every seed
+      is an integer in [0, 2**63) (Python or numpy, not a bool; ``s + num_envs - 1``
+      included).
     - ``reset(options={"reference": r})`` sets the reference of every env (kept for
       later resets); ``r`` may be one id or Reference, or a sequence of ``num_envs``.
+    - Actions: real numbers (any int or float dtype, a list, or anything with
+      ``__array__``) of shape (num_envs, 1) or (num_envs,). As in the scalar env,
+      strings, None, bools, complex numbers and dicts are a ``TypeError``, another
+      shape or a non-finite action a ``ValueError``, and a refused ``step`` or
+      ``reset`` changes nothing (``pam_gym.inputs`` holds the checks).
     - ``render_mode="rgb_array"``: ``render()`` returns a tuple of frames of the first
       ``MAX_RENDERED_ENVS`` envs.
 
@@ -104,7 +113,9 @@ class PAMTrackVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
             num_envs < 1
         ):
-            raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
+            raise ValueError(
+                f"num_envs = {num_envs!r} must be an integer >= 1, e.g. num_envs=4096"
+            )
         n = int(num_envs)
         self._settings = resolve_settings(
             fidelity, params, control_hz, randomize, reward_weights, random_duration_s
@@ -164,20 +175,26 @@ class PAMTrackVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every env; see the class docstring for ``seed`` and ``options``.
 
-        :param seed: int s (env i gets s + i), a list of num_envs seeds, or None.
+        :param seed: int s (env i gets s + i), a list of num_envs seeds, or None; each
+            seed an integer in [0, 2**63) (Python or numpy, not a bool) or None.
         :param options: ``{"reference": r}`` or None.
+        :raises TypeError: a seed that is not an integer, options that are not a dict.
+        :raises ValueError: a seed out of range, a seed list of the wrong length, an
+            unknown option or reference. A refused reset changes nothing.
         """
         n = self.num_envs
-        seeds = self._seeds(seed)
+        seeds = vector_seeds(seed, n)  # every check before anything changes
+        options = check_reset_options(options)
+        specs = self._ref_specs
+        if "reference" in options:
+            specs = self._resolve_references(options["reference"])
         super().reset(seed=seeds[0] if seeds is not None else None)
         if seeds is not None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         elif self._rngs is None:
             master = int(np.random.SeedSequence().entropy) % (2**63)  # fresh OS entropy
             self._rngs = [seeding.np_random(master + i)[0] for i in range(n)]
-        new_ref = check_reset_options(options)
-        if new_ref is not None:
-            self._set_references(new_ref)
+        self._ref_specs = specs
         for i in range(n):
             self._install(i, draw_episode(self._settings, self._ref_specs[i], self._rngs[i],
                                           self._noise[i]))
@@ -194,18 +211,15 @@ class PAMTrackVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every env (NEXT_STEP autoreset of those that ended last step).
 
-        :param actions: shape (num_envs, 1) or (num_envs,), in [-1, 1] (clipped).
-        :raises ValueError: an action is NaN or inf (nothing is stepped).
+        :param actions: real numbers of shape (num_envs, 1) or (num_envs,), in [-1, 1]
+            (clipped): an array of any real dtype, a list or tuple, or anything with
+            ``__array__``.
+        :raises TypeError: actions that are not real numbers (strings, None, bools,
+            complex numbers, dicts; nothing is stepped).
+        :raises ValueError: an action is NaN or inf, or another shape (nothing is stepped).
         :raises SimulationError: an env's integration became non-finite.
         """
-        n = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (n,):
-            if a.size != n:
-                raise ValueError(
-                    f"actions have shape {a.shape}; the vector env takes ({n}, 1) or ({n},)"
-                )
-            a = a.reshape(n)
+        a = vector_actions(actions, self.num_envs)
         bad = _first_nonfinite(a)
         if bad >= 0:
             raise ValueError(
@@ -258,24 +272,8 @@ class PAMTrackVectorEnv(VectorEnv):
             self._renderers = None
 
     # --- internals --------------------------------------------------------------------
-    def _seeds(self, seed: Any) -> list[int | None] | None:
-        n = self.num_envs
-        if seed is None:
-            return None
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            if seed < 0:
-                raise ValueError(f"seed = {seed} must be >= 0")
-            return [int(seed) + i for i in range(n)]
-        if isinstance(seed, Sequence) and not isinstance(seed, str):
-            if len(seed) != n:
-                raise ValueError(
-                    f"seed is a sequence of {len(seed)} seeds; pass one per env ({n}) or an "
-                    "int s (env i gets s + i)"
-                )
-            return [None if s is None else int(s) for s in seed]
-        raise ValueError(f"seed = {seed!r} must be an int, a list of {n} ints/None, or None")
-
-    def _set_references(self, new_ref: Any) -> None:
+    def _resolve_references(self, new_ref: Any) -> list[str | Reference]:
+        """The reference spec of each env for the ``reference`` reset option (checked)."""
         n = self.num_envs
         hz = self._settings.control_hz
         if isinstance(new_ref, (list, tuple)):
@@ -284,9 +282,8 @@ class PAMTrackVectorEnv(VectorEnv):
                     f"options['reference'] is a sequence of {len(new_ref)}; pass one "
                     f"reference for all envs or a sequence of num_envs = {n}"
                 )
-            self._ref_specs = [resolve_reference_spec(r, hz) for r in new_ref]
-        else:
-            self._ref_specs = [resolve_reference_spec(new_ref, hz)] * n
+            return [resolve_reference_spec(r, hz) for r in new_ref]
+        return [resolve_reference_spec(new_ref, hz)] * n
 
     def _install(self, i: int, episode: Episode) -> None:
         """Write env i's new episode into the batched arrays."""
