@@ -19,15 +19,18 @@ writes ``results.csv``, ``report.md`` and PNG figures. ``--robustness`` and ``--
 run a robustness study instead (:mod:`pam_gym.eval.robustness`, flags in
 :mod:`pam_gym.eval.robustness_cli`).
 
-Everything is checked before anything runs: names, the plant preset, every trained
-model (found, loaded, of the algorithm ``--controller`` names, with its ``VecNormalize``
-statistics; :mod:`pam_gym.baselines.files`), the optional packages a run needs (the
-``rl`` extra for a policy controller, ``ray`` for ``--executor ray``) and that ``--out``
-can be written. The shared argparse pieces are :mod:`pam_gym.cli_args`.
+Everything is checked before anything runs (:func:`check_arguments`): names, each
+given once (an option, a controller, an experiment), the plant preset, the seeds (from 0
+to 2^63 - 1), that the study flags come with a study and pam-eval's own ``--seeds`` and
+``--seed-start`` without one, every trained model (found, loaded, of the algorithm
+``--controller`` names, with its ``VecNormalize`` statistics;
+:mod:`pam_gym.baselines.files`), the optional packages a run needs (the ``rl`` extra
+for a policy controller, ``ray`` for ``--executor ray``) and that ``--out`` can be
+written. The shared argparse pieces are :mod:`pam_gym.cli_args`.
 
 Exit status: 0 all runs succeeded; 1 some runs failed (reported, the rest written);
-2 bad arguments (one line on stderr, nothing run); 130 interrupted (partial results
-written).
+2 bad arguments (one line on stderr, nothing run); 130 interrupted by Ctrl-C, at any
+point (one line on stderr saying what was kept).
 """
 
 from __future__ import annotations
@@ -37,21 +40,30 @@ import os
 import shlex
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NoReturn
 
 from pam_gym.cli_args import (
+    INT_MAX,
     ArgumentParser,
     add_model_arguments,
     check_writable_folder,
     fail,
+    folder,
     int_at_least,
+    interrupted,
     model_overrides,
-    require_extra_or_exit,
+    seed,
 )
 
-__all__ = ["main"]
+__all__ = ["MAX_SEEDS", "Checked", "check_arguments", "main"]
 
 PROG = "pam-eval"
+
+#: The most ``--seeds`` one run takes: its episodes run one after the other in this
+#: process (a robustness study spreads more samples over workers).
+MAX_SEEDS = 10_000
 
 
 def _parser() -> ArgumentParser:
@@ -63,15 +75,16 @@ def _parser() -> ArgumentParser:
                    help="controller name(s), see --list")
     p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
                    help="experiment id(s) (default: all five)")
-    p.add_argument("--seeds", type=int_at_least(1), default=1, metavar="N",
-                   help="number of seeds per run (default 1); mean +- sample std")
-    p.add_argument("--seed-start", type=int_at_least(0), default=0, metavar="S",
-                   help="first seed (default 0)")
+    p.add_argument("--seeds", type=int_at_least(1, MAX_SEEDS), metavar="N",
+                   help=f"number of seeds per run, 1 to {MAX_SEEDS} (default 1); mean +- "
+                   "sample std")
+    p.add_argument("--seed-start", type=seed, metavar="S",
+                   help="first seed, 0 to 2^63 - 1 (default 0)")
     p.add_argument("--fidelity", choices=("lab", "ideal"), default="lab",
                    help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
     p.add_argument("--params", default="reconstructed", metavar="PRESET",
                    help="plant preset: reconstructed (default) or geometry_fixed")
-    p.add_argument("--out", "-o", metavar="DIR",
+    p.add_argument("--out", "-o", type=folder, metavar="DIR",
                    help="write results.csv, report.md and PNG figures here")
     p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
                    help="write the figures with --out (default: yes)")
@@ -85,7 +98,7 @@ def _parser() -> ArgumentParser:
     return p
 
 
-def _fail(message: str) -> NoReturn:
+def _fail(message: object) -> NoReturn:
     fail(PROG, message)
 
 
@@ -122,10 +135,16 @@ def _print_list() -> None:
               + "; ".join(windows))
 
 
-def _validate(args: argparse.Namespace) -> dict:
-    """Every argument checked before anything runs (exit 2 on the first bad one)."""
+def _twice(flag: str, values: Sequence[str], what: str) -> None:
+    """Exit 2 if a name is given twice (its runs would be duplicated and counted twice)."""
+    twice = [v for i, v in enumerate(values) if v in values[:i]]
+    if twice:
+        _fail(f"{flag} {' '.join(values)}: {twice[0]!r} given twice; list each {what} once")
+
+
+def _check_names(args: argparse.Namespace) -> None:
+    """Controllers and experiments: known, each once."""
     from pam_gym.eval.experiments import EXPERIMENT_IDS
-    from pam_gym.params import resolve_params
 
     if not args.controller:
         _fail("no controller given: pass --controller NAME (see --list)")
@@ -133,52 +152,130 @@ def _validate(args: argparse.Namespace) -> dict:
     unknown = [c for c in args.controller if c not in known]
     if unknown:
         _fail(f"unknown controller {', '.join(map(repr, unknown))}; valid: {', '.join(known)}")
-    if len(set(args.controller)) != len(args.controller):
-        _fail(f"controller given twice: {' '.join(args.controller)}")
+    _twice("--controller", args.controller, "controller")
     if args.experiments:
         bad = [e for e in args.experiments if e not in EXPERIMENT_IDS]
         if bad:
             _fail(f"unknown experiment {', '.join(map(repr, bad))}; valid: "
                   f"{', '.join(EXPERIMENT_IDS)}")
+        _twice("--experiments", args.experiments, "experiment")
+
+
+@dataclass(frozen=True)
+class Checked:
+    """pam-eval's arguments, checked (:func:`check_arguments`).
+
+    :param args: the parsed arguments, defaults filled in (``seeds`` 1, ``seed_start`` 0)
+    :param overrides: controller -> keyword overrides from ``--model`` and friends
+    :param out: the ``--out`` folder (created, writable), or None
+    :param study: the checked study (:class:`pam_gym.eval.robustness_cli.StudyPlan`),
+        or None for a plain evaluation
+    """
+
+    args: argparse.Namespace
+    overrides: dict[str, dict[str, Any]]
+    out: Path | None
+    study: Any = None
+
+
+def check_arguments(argv: Sequence[str]) -> Checked | None:
+    """Parse and check pam-eval's arguments; nothing runs.
+
+    :returns: the checked arguments, or None after ``--list`` printed the names
+    :raises SystemExit: 2 on a bad argument (one line on stderr), 0 after ``--help``
+    """
+    args = _parser().parse_args(list(argv))
+    if args.list:
+        _print_list()
+        return None
+    from pam_gym.eval import robustness_cli
+
+    _check_names(args)
+    if robustness_cli.is_study(args):
+        try:
+            plan = robustness_cli.check(args)
+        except ValueError as err:
+            _fail(err)
+        return Checked(args, {}, plan.out, plan)
+    for flag in robustness_cli.study_flags_given(args):
+        _fail(f"{flag} is a study flag: it needs --robustness N or --sweep NAME=LO:HI:N; "
+              "drop it for a plain evaluation")
+    if args.seeds is None:
+        args.seeds = 1
+    if args.seed_start is None:
+        args.seed_start = 0
+    if args.seed_start + args.seeds - 1 > INT_MAX:
+        _fail(f"--seed-start {args.seed_start} --seeds {args.seeds}: the last seed, "
+              f"{args.seed_start + args.seeds - 1}, is above 2^63 - 1; pass --seed-start "
+              f"<= {INT_MAX - args.seeds + 1}")
+    from pam_gym.params import resolve_params
+
     try:
         resolve_params(args.params)
-    except ValueError as err:
-        _fail(" ".join(str(err).split()))
+    except (ValueError, TypeError) as err:
+        _fail(f"--params {args.params}: {err}")
     overrides = model_overrides(args, PROG)
     out = None
-    if args.out:
+    if args.out is not None:
         try:
             out = check_writable_folder(args.out)
         except ValueError as err:
-            _fail(str(err))
-    return {"overrides": overrides, "out": out}
+            _fail(err)
+    return Checked(args, overrides, out)
 
 
-def _check_study(args: argparse.Namespace) -> None:
-    """What a study needs that its own checks (:mod:`pam_gym.eval.robustness_cli`) do not
-    cover, checked before it starts: the packages, and every trained model."""
-    if getattr(args, "executor", None) == "ray":
-        require_extra_or_exit(PROG, "ray", "--executor ray")
-    if args.controller:
-        known = _available_controllers()
-        if all(c in known for c in args.controller):  # unknown names: the study says so
-            model_overrides(args, PROG)
+class _Stage:
+    """What pam-eval is doing, for the line a Ctrl-C ends it with."""
+
+    where = "before anything ran; nothing was written"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``pam-eval``; returns the exit status (see the module docs)."""
+    """Entry point of ``pam-eval``; returns the exit status (see the module docs).
+
+    A Ctrl-C at any point, while it checks, runs, prints or writes, ends it with one
+    line on stderr (what was kept) and exit status 130.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
-    if args.list:
-        _print_list()
-        return 0
-    from pam_gym.eval import robustness_cli
+    stage = _Stage()
+    try:
+        checked = check_arguments(argv)
+        if checked is None:
+            return 0
+        if checked.study is not None:
+            from pam_gym.eval import robustness_cli
 
-    if robustness_cli.is_study(args):
-        _check_study(args)
-        return robustness_cli.run(args, argv)
-    checked = _validate(args)
+            stage.where = (f"during the study; the finished cases are kept in "
+                           f"{checked.args.out}/: rerun the same command to go on")
+            return robustness_cli.run(checked.args, argv, checked.study)
+        return _evaluate_owned(checked, argv, stage)
+    except KeyboardInterrupt:
+        return interrupted(PROG, stage.where)
 
+
+def _evaluate_owned(checked: Checked, argv: list[str], stage: _Stage) -> int:
+    """:func:`_evaluate`, holding ``--out`` as its one writer for the whole run: another
+    run writing there, or a study's folder, is refused (exit 2) before anything runs
+    (:mod:`pam_gym.eval.folder_owner`)."""
+    if checked.out is None:
+        return _evaluate(checked, argv, stage)
+    from contextlib import ExitStack
+
+    from pam_gym.eval.folder_owner import own_folder
+
+    with ExitStack() as owned:
+        try:
+            owned.enter_context(own_folder(checked.out, "evaluation", " ".join(
+                [PROG] + [shlex.quote(a) for a in argv])))
+        except ValueError as err:
+            _fail(err)
+        return _evaluate(checked, argv, stage)
+
+
+def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
+    """Run a checked plain evaluation; print and write its results."""
+    args = checked.args
+    stage.where = "while starting; nothing was written"
     from tqdm.auto import tqdm
 
     from pam_gym.eval.report import comparison_table, step_table, write_outputs
@@ -187,12 +284,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     def warn(message: str) -> None:
         tqdm.write(f"{PROG}: warning: {message}", file=sys.stderr)
 
+    stage.where = "while running; nothing was written"
     result = run_suite(
         args.controller, args.experiments, args.seeds, seed_start=args.seed_start,
         fidelity=args.fidelity, params=args.params,
-        controller_overrides=checked["overrides"], keep_traces=bool(args.out and args.plots),
+        controller_overrides=checked.overrides, keep_traces=bool(checked.out and args.plots),
         progress=args.progress, on_failure=warn,
     )
+    stage.where = ("before the results were written; rerun the command" if checked.out
+                   else "")
     frame = result.frame
     seeds = result.settings["seeds"]
     print(f"PAM-Track-v0, {args.fidelity} fidelity, {args.params} plant, "
@@ -210,12 +310,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(st)
     n_failed = int((frame["status"] != "ok").sum())
     print()
-    if checked["out"] is not None:
+    if checked.out is not None:
+        stage.where = (f"while writing the results to {os.fspath(checked.out)}/; some may "
+                       "be missing or partial: rerun the command")
         command = " ".join([PROG] + [shlex.quote(a) for a in argv])
-        paths = write_outputs(result, checked["out"], plots=args.plots, command=command,
+        paths = write_outputs(result, checked.out, plots=args.plots, command=command,
                               on_failure=warn)
-        print(f"wrote {len(paths)} files to {os.fspath(checked['out'])}/: "
+        print(f"wrote {len(paths)} files to {os.fspath(checked.out)}/: "
               + ", ".join(p.name for p in paths))
+        stage.where = f"after writing the results to {os.fspath(checked.out)}/"
     print(f"wall time {result.wall_s:.2f} s for {result.sim_s:.1f} simulated s: "
           f"real-time factor {result.real_time_factor:.1f}x")
     if result.interrupted:

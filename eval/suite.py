@@ -142,8 +142,8 @@ def validate(
 ) -> tuple[list[Any], list[Experiment], PAMParams]:
     """Check a suite's arguments before anything runs.
 
-    :raises ValueError: an unknown controller or experiment, seeds < 1, a bad fidelity,
-        parameter set or control rate; the message says what is valid.
+    :raises ValueError: an unknown controller or experiment, one given twice, seeds < 1,
+        a bad fidelity, parameter set or control rate; the message says what is valid.
     """
     ctrl_list = [controllers] if isinstance(controllers, str) else list(controllers)
     if not ctrl_list:
@@ -167,6 +167,9 @@ def validate(
     if not exp_ids:
         raise ValueError(f"no experiment given; valid: {', '.join(EXPERIMENT_IDS)}")
     exps = [get_experiment(e) for e in exp_ids]
+    twice = [e.id for i, e in enumerate(exps) if e.id in [x.id for x in exps[:i]]]
+    if twice:  # each would be run and counted twice
+        raise ValueError(f"experiment {twice[0]!r} given twice; list each experiment once")
     if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or seeds < 1:
         raise ValueError(f"seeds = {seeds!r} must be an integer >= 1 (the number of seeds)")
     resolve_fidelity(fidelity)

@@ -1,11 +1,16 @@
 """The command-line pieces ``pam-eval`` (with its study flags) and ``pam-train`` share.
 
 - :class:`ArgumentParser`: a bad argument is ONE line on stderr, exit status 2, no usage
-  dump; :func:`fail` does the same for errors found after parsing.
-- :func:`int_at_least`, :func:`positive_float`: argparse types with a bound that say
-  what is wrong (``--seeds: must be >= 1, got 0``); ``2e5`` is an integer, ``1.5`` is not.
+  dump, and an option given twice is refused (argparse would keep the last one
+  silently); :func:`fail` does the same for errors found after parsing.
+- :func:`int_at_least`, :func:`seed`, :func:`positive_float`, :func:`folder`: argparse
+  types that say what is wrong and what is valid (``--seeds: must be >= 1, got 0``).
+  Integers are read exactly (``2e5`` is 200000, ``1e23`` is 10^23, ``1.5`` is refused)
+  and stay below 2^63, the range of the int64 columns they are written to;
+  :func:`parse_int` is the same check for values validated after parsing.
 - :func:`check_writable_folder`: an output folder that can be written, checked (and
   created) before anything runs.
+- :func:`interrupted`: the one line a command ends with on Ctrl-C (exit status 130).
 - :func:`require_extra_or_exit`: a missing optional dependency as one line naming the
   ``pip install`` command (:mod:`pam_gym.extras`).
 - :func:`add_model_arguments` and :func:`model_overrides`: ``--model``, ``--policy-hz``,
@@ -26,28 +31,67 @@ import os
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any, NoReturn
 
 __all__ = [
+    "INT_MAX",
     "ArgumentParser",
     "add_model_arguments",
     "check_writable_folder",
     "fail",
+    "folder",
     "int_at_least",
+    "interrupted",
     "model_overrides",
     "one_line",
+    "parse_int",
     "positive_float",
     "require_extra_or_exit",
+    "seed",
 ]
+
+#: The largest integer an option takes (2^63 - 1): seeds and counts are written to int64
+#: columns (results.csv, cases.jsonl) and handed to numpy, which wrap or overflow above it.
+INT_MAX = 2**63 - 1
+
+#: Decimal digits beyond which an integer is out of range without being built (``1e999999``
+#: would otherwise take minutes to convert).
+_MAX_DIGITS = 40
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose errors are one line and exit status 2."""
+    """``argparse.ArgumentParser`` whose errors are one line and exit status 2, and which
+    refuses an option given twice (``--seeds 2 --seeds 3``, ``--plots --no-plots``,
+    ``--controller pid --controller smc``: argparse would keep the last one)."""
 
     def error(self, message: str) -> NoReturn:
         """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit 2."""
         self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+    def parse_known_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                         namespace: argparse.Namespace | None = None
+                         ) -> tuple[argparse.Namespace, list[str]]:
+        """``argparse``'s, with the record of the options seen reset for this call."""
+        self._given: dict[argparse.Action, list[str]] = {}
+        return super().parse_known_args(args, namespace)
+
+    def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
+        # argparse calls this once per occurrence of an option, before storing its value.
+        given = getattr(self, "_given", None)
+        if action.option_strings and given is not None:
+            if action in given:
+                def shown(values: list[str]) -> str:
+                    return " ".join(values) if values else "once"
+
+                many = ", with all its values after one flag" if action.nargs in ("+", "*") \
+                    else ""
+                raise argparse.ArgumentError(
+                    action, f"given twice ({shown(given[action])}, then "
+                    f"{shown(arg_strings)}); give it once{many}")
+            given[action] = list(arg_strings)
+        return super()._get_values(action, arg_strings)
 
 
 def one_line(message: object) -> str:
@@ -61,26 +105,90 @@ def fail(prog: str, message: object) -> NoReturn:
     raise SystemExit(2)
 
 
-def int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``minimum`` (``200000`` or ``2e5``), else an error
-    naming the value (``'1.5' is not an integer``, ``must be >= 1, got 0``)."""
+def interrupted(prog: str, where: str = "") -> int:
+    """Say ``PROG: interrupted (Ctrl-C)[ WHERE]`` on stderr, one line; return 130.
+
+    :param where: what was going on and what is left, e.g. ``before anything ran``.
+    """
+    sys.stderr.write(f"{prog}: interrupted (Ctrl-C){' ' + where if where else ''}\n")
+    return 130
+
+
+def _bound(value: int) -> str:
+    return "2^63 - 1" if value == INT_MAX else str(value)
+
+
+def parse_int(text: object, minimum: int, maximum: int = INT_MAX, what: str = "") -> int:
+    """``text`` as an integer in ``[minimum, maximum]``, read exactly.
+
+    ``"200000"``, ``"2e5"``, ``"1_000"`` and ``"3.0"`` are integers; ``"1.5"``, ``"nan"``,
+    ``"1e400"`` (out of range) are not accepted. Python ints pass through (not bools).
+
+    :param what: the valid values in words for the message (default ``an integer from
+        MINIMUM to MAXIMUM``).
+    :raises ValueError: the message names the value and the valid range, without the
+        option's name (``must be >= 1, got 0 (an integer from 1 to 2^63 - 1)``).
+    """
+    span = what or f"an integer from {minimum} to {_bound(maximum)}"
+    if isinstance(text, bool) or not isinstance(text, (int, str)):
+        raise ValueError(f"{text!r} is not an integer; pass {span}")
+    if isinstance(text, int):
+        value = text
+    else:
+        try:
+            number = Decimal(text.strip())
+        except (InvalidOperation, ValueError):
+            number = Decimal("NaN")
+        if not number.is_finite() or (number.adjusted() <= _MAX_DIGITS
+                                      and number != number.to_integral_value()):
+            raise ValueError(f"{text!r} is not an integer; pass {span}")
+        if number.adjusted() > _MAX_DIGITS:
+            side = "<=" if number > 0 else ">="
+            raise ValueError(f"must be {side} {_bound(maximum if number > 0 else minimum)}, "
+                             f"got {text.strip()} ({span})")
+        value = int(number)
+    shown = str(text).strip()
+    if value < minimum:
+        raise ValueError(f"must be >= {_bound(minimum)}, got {shown} ({span})")
+    if value > maximum:
+        raise ValueError(f"must be <= {_bound(maximum)}, got {shown} ({span})")
+    return value
+
+
+def int_at_least(minimum: int, maximum: int = INT_MAX,
+                 what: str = "") -> Callable[[str], int]:
+    """An argparse type: an integer in ``[minimum, maximum]`` (:func:`parse_int`), else an
+    error naming the value and the range (``'1.5' is not an integer``, ``must be >= 1,
+    got 0``)."""
 
     def parse(text: str) -> int:
         try:
-            value = int(text)
-        except ValueError:
-            try:
-                number = float(text)
-            except ValueError:
-                number = math.nan
-            if not (math.isfinite(number) and number.is_integer()):
-                raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-            value = int(number)
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
+            return parse_int(text, minimum, maximum, what)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
 
     return parse
+
+
+#: What a seed may be, in words, for the messages.
+SEED_RANGE = "a seed is an integer from 0 to 2^63 - 1"
+
+
+def seed(text: str) -> int:
+    """An argparse type: a seed, an integer in ``[0, 2^63)``."""
+    return int_at_least(0, INT_MAX, SEED_RANGE)(text)
+
+
+def folder(text: str) -> str:
+    """An argparse type: a folder name that is not empty (``--out ""`` would otherwise mean
+    "no output" to one command and "this folder" to another)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is an empty folder name; pass a folder, "
+                                         "e.g. results/run1")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} holds a NUL character; pass a folder "
+                                         "name without it")
+    return text
 
 
 def positive_float(text: str) -> float:
@@ -101,15 +209,19 @@ def check_writable_folder(path: str | Path, flag: str = "--out") -> Path:
     :raises ValueError: it cannot be created or written (``cannot write to --out 'x':
         Permission denied``).
     """
-    folder = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{flag} {str(path)!r} is an empty folder name; pass a folder, "
+                         "e.g. results/run1")
+    where = Path(path)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".pam-gym-", delete=True):
+        where.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=where, prefix=".pam-gym-", delete=True):
             pass
-    except OSError as err:
-        raise ValueError(f"cannot write to {flag} {str(path)!r}: "
-                         f"{err.strerror or err}") from None
-    return folder
+    except (OSError, ValueError) as err:  # ValueError: a NUL byte in the name
+        why = err.strerror if isinstance(err, OSError) and err.strerror else err
+        raise ValueError(f"cannot write to {flag} {str(path)!r}: {why}; pass a folder "
+                         "you can write to") from None
+    return where
 
 
 def require_extra_or_exit(prog: str, extra: str, feature: str) -> None:
@@ -205,6 +317,10 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
         if not with_model:
             fail(prog, "--no-vecnormalize needs --model")
         bad = [n for n in raw if n not in with_model]
+        twice = [n for i, n in enumerate(raw) if n in raw[:i]]
+        if twice:
+            fail(prog, f"--no-vecnormalize {' '.join(raw)}: {twice[0]!r} given twice; "
+                 "name each controller once")
         if bad:
             fail(prog, f"--no-vecnormalize {' '.join(bad)}: not among the controllers with "
                  f"a --model ({' '.join(with_model)})")

@@ -308,7 +308,7 @@ def test_pam_eval_parses_the_study_flags() -> None:
 
     p = pam_eval_parser()  # pam-eval's parser carries rc.add_arguments' flags
     args = p.parse_args(["-c", "pid", "--robustness", "3", "--workers", "2"])
-    assert rc.is_study(args) and args.robustness == 3 and args.workers == 2
+    assert rc.is_study(args) and args.robustness == "3" and args.workers == "2"  # text: rc.check
     assert not rc.is_study(p.parse_args(["-c", "pid"]))
 
 
