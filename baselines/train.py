@@ -17,6 +17,8 @@ Written to ``--out``:
 ======================  ==============================================================
 file                    content
 ======================  ==============================================================
+``pam-train-run.json``  written first: marks the folder as a pam-train run (the
+                        algorithm and the command), so that ``--force`` may replace it
 ``model.zip``           the final model (SB3 ``save``)
 ``vecnormalize.pkl``    its observation statistics, if the config normalises
 ``best_model.zip``      the model with the best held-out return (and
@@ -36,10 +38,17 @@ Every model zip here scores with ``pam-eval --controller <algo> --model <zip or 
 folder>`` (the names are :mod:`pam_gym.baselines.files`'s, which finds the statistics
 and the rate beside each zip).
 
+``--out`` must be empty or new. ``--force`` replaces an earlier run, and only that: a
+folder that holds its marker or its model card and nothing else pam-train did not
+write, and never ``/``, the home folder, the current folder or a folder above it (after
+resolving symlinks), whatever they hold; anything else is refused before a file is
+touched.
+
 Needs the ``rl`` extra (``pip install "pam-gym[rl]"``); without it pam-train stops with
 that command before it writes anything. Exit status: 0 done; 2 bad arguments or a
-missing extra (one line on stderr, nothing run); 130 interrupted (Ctrl-C): the current
-model is saved as a checkpoint and the command that scores it printed.
+missing extra (one line on stderr, nothing run); 130 interrupted (Ctrl-C, at any
+point; one line on stderr): once training started, the current model is saved as a
+checkpoint and the command that scores it printed.
 """
 
 from __future__ import annotations
@@ -51,9 +60,12 @@ import os
 import platform
 import shlex
 import shutil
+import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -78,17 +90,33 @@ from pam_gym.baselines.files import (
     interrupted_checkpoint,
     stats_path_for,
 )
-from pam_gym.cli_args import ArgumentParser, check_writable_folder, fail, int_at_least
+from pam_gym.cli_args import (
+    ArgumentParser,
+    check_writable_folder,
+    fail,
+    folder,
+    int_at_least,
+    interrupted,
+    seed,
+)
 from pam_gym.extras import MissingExtraError, require_extra
 
-__all__ = ["HELD_OUT_SEED", "RunResult", "held_out_scores", "main", "train"]
+__all__ = ["HELD_OUT_SEED", "MAX_EVAL_EPISODES", "RUN_MARKER", "RunResult", "held_out_scores",
+           "main", "train"]
 
 PROG = "pam-train"
+#: The file a run writes first into its folder: the proof, with the model card, that
+#: ``--force`` replaces a pam-train run.
+RUN_MARKER = "pam-train-run.json"
 #: What a run writes into its folder: ``--force`` removes these and refuses anything else.
-_RUN_ENTRIES = (FINAL_MODEL, VECNORMALIZE, BEST_MODEL, BEST_VECNORMALIZE, MODEL_CARD, CONFIG,
-                "evaluations.csv", "progress.csv", "log.txt", CHECKPOINTS, "tensorboard")
+_RUN_ENTRIES = (RUN_MARKER, FINAL_MODEL, VECNORMALIZE, BEST_MODEL, BEST_VECNORMALIZE,
+                MODEL_CARD, CONFIG, "evaluations.csv", "progress.csv", "log.txt", CHECKPOINTS,
+                "tensorboard")
 #: First env seed of the held-out evaluation references (training seeds stay below it).
 HELD_OUT_SEED = 10_000
+#: The most ``--eval-episodes``: each is a whole random reference, run at every
+#: evaluation, and the model card lists their seeds.
+MAX_EVAL_EPISODES = 1000
 
 
 def _parser() -> ArgumentParser:
@@ -96,24 +124,137 @@ def _parser() -> ArgumentParser:
                 "references, lab fidelity) and save it with its model card.")
     p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
     p.add_argument("--timesteps", type=int_at_least(1), default=None, metavar="N",
-                   help="env steps to train (default: n_timesteps of the config)")
-    p.add_argument("--seed", type=int_at_least(0), default=0, metavar="S",
-                   help="seeds torch, numpy, the algorithm and the training envs (default 0)")
-    p.add_argument("--out", required=True, metavar="DIR", help="run directory")
+                   help="env steps to train, 1 to 2^63 - 1 (default: n_timesteps of the "
+                   "config)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S",
+                   help="seeds torch, numpy, the algorithm and the training envs (default "
+                   f"0; seed + n_envs <= {HELD_OUT_SEED}, the held-out references' seeds)")
+    p.add_argument("--out", required=True, type=folder, metavar="DIR", help="run directory")
     p.add_argument("--force", action="store_true",
-                   help="overwrite an earlier pam-train run in --out (nothing else)")
-    p.add_argument("--config", metavar="YAML",
+                   help="replace an earlier pam-train run in --out (nothing else; never the "
+                   "current folder, one above it, / or the home folder)")
+    p.add_argument("--config", type=_yaml_file, metavar="YAML",
                    help="hyperparameter file in rl-zoo3 format (default "
                    "baselines/hyperparams/<algo>.yml)")
     p.add_argument("--eval-freq", type=int_at_least(0), default=20_000, metavar="N",
                    help="held-out evaluation every N env steps (0: off; default 20000)")
-    p.add_argument("--eval-episodes", type=int_at_least(1), default=5, metavar="K",
-                   help="number of held-out random references (default 5)")
+    p.add_argument("--eval-episodes", type=int_at_least(1, MAX_EVAL_EPISODES), default=5,
+                   metavar="K", help="number of held-out random references, 1 to "
+                   f"{MAX_EVAL_EPISODES} (default 5)")
     p.add_argument("--checkpoint-freq", type=int_at_least(1), default=50_000, metavar="N",
                    help="checkpoint every N env steps (default 50000)")
     p.add_argument("--tensorboard", action="store_true", help="also log to DIR/tensorboard")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def _yaml_file(text: str) -> str:
+    """An argparse type: a file name that is not empty."""
+    import argparse
+
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a file name; pass the YAML "
+                                         "file, e.g. my_sac.yml")
+    return text
+
+
+# --- the run folder -------------------------------------------------------------------
+def _never_replaced(out: Path) -> str | None:
+    """Why ``--force`` may never replace ``out`` (whatever it holds), or None.
+
+    ``/``, the home folder and any folder holding it, the current folder and any folder
+    above it, compared after resolving symlinks.
+    """
+    try:
+        target = out.resolve()
+        cwd = Path.cwd().resolve()
+    except (OSError, RuntimeError) as err:  # RuntimeError: a symlink loop
+        return f"it cannot be resolved ({err})"
+    try:
+        home: Path | None = Path.home().resolve()
+    except (OSError, RuntimeError, KeyError):  # no HOME and no passwd entry
+        home = None
+    if target == Path(target.anchor):
+        return f"it is the root folder {target.anchor}"
+    if target == cwd:
+        return "it is the current folder"
+    if target in cwd.parents:
+        return f"it holds the current folder ({cwd})"
+    if home is not None and (target == home or target in home.parents):
+        return f"it is{'' if target == home else ' above'} the home folder ({home})"
+    return None
+
+
+def _holds_a_run(out: Path) -> bool:
+    """True if ``out`` holds a pam-train marker or model card (real files that parse)."""
+    for name in (RUN_MARKER, MODEL_CARD):
+        path = out / name
+        if path.is_symlink() or not path.is_file():
+            continue
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError too
+            continue
+        if not isinstance(doc, dict):
+            continue
+        if name == RUN_MARKER and doc.get("written_by") == PROG:
+            return True
+        if (name == MODEL_CARD and doc.get("env_id") == ENV_ID
+                and str(doc.get("algorithm", "")).lower() in ALGOS):
+            return True
+    return False
+
+
+def _check_out(out: Path, force: bool) -> None:
+    """Refuse an ``--out`` pam-train may not write into (nothing is touched).
+
+    :raises ConfigError: not a folder; not empty without ``--force``; with ``--force`` a
+        folder that is never replaced, that holds no pam-train run, or that holds files
+        a run does not write.
+    """
+    shown = repr(str(out))
+    if not str(out).strip():
+        raise ConfigError(f"--out {shown} is an empty folder name; pass a folder, e.g. "
+                          "runs/sac0")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {shown} exists and is not a directory; pass a new or "
+                          "empty folder")
+    if force:
+        why = _never_replaced(out)
+        if why:
+            raise ConfigError(f"--out {shown} --force: pam-train never replaces this "
+                              f"folder: {why}; pass the run folder itself, e.g. --out "
+                              "runs/sac0 from the folder that holds runs/")
+    if not (out.is_dir() and any(out.iterdir())):
+        return
+    if not force:
+        raise ConfigError(f"--out {shown} exists and is not empty; pass --force to "
+                          "replace an earlier pam-train run there, or choose another "
+                          "directory")
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in _RUN_ENTRIES)
+    if foreign:
+        raise ConfigError(f"--out {shown} holds {', '.join(foreign[:3])}"
+                          f"{', ...' if len(foreign) > 3 else ''}, which pam-train did "
+                          "not write; --force overwrites only an earlier pam-train run: "
+                          "choose another directory")
+    if not _holds_a_run(out):
+        raise ConfigError(f"--out {shown} --force: the folder holds no pam-train run "
+                          f"(no {RUN_MARKER} nor {MODEL_CARD} of {ENV_ID}); --force "
+                          "replaces only an earlier pam-train run: choose another directory")
+
+
+@contextmanager
+def _no_sigint() -> Iterator[None]:
+    """Ignore Ctrl-C inside (a checkpoint being saved is not cut in half); in the main
+    thread only, the one signals are delivered to."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
 
 
 # --- environments ---------------------------------------------------------------------
@@ -302,13 +443,14 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     :param checkpoint_freq: checkpoint every N env steps.
     :param tensorboard: also log to ``out/tensorboard``.
     :param progress: show a tqdm bar.
-    :param force: overwrite an earlier run in ``out`` (only the files a run writes; a
-        folder holding anything else is refused).
+    :param force: replace an earlier run in ``out`` (only the files a run writes; a
+        folder holding anything else, holding no run, or that is ``/``, the home folder,
+        the current folder or one above it is refused, see the module docs).
     :param command: the command line, for the model card.
     :raises MissingExtraError: the ``rl`` extra (stable-baselines3, torch) is missing;
         the message is the install command (an ``ImportError``).
-    :raises ConfigError: bad algorithm, config, budget, seed, a non-empty ``out`` or one
-        that cannot be written.
+    :raises ConfigError: bad algorithm, config, budget, seed, a non-empty ``out`` (one
+        ``force`` may not replace) or one that cannot be written; nothing is touched.
     :raises KeyboardInterrupt: after saving the current model as a checkpoint (the
         exception's ``checkpoint`` attribute holds its path).
     """
@@ -320,19 +462,8 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     if seed < 0 or seed + cfg.n_envs > HELD_OUT_SEED:
         raise ConfigError(f"seed = {seed} must lie in [0, {HELD_OUT_SEED - cfg.n_envs}] so "
                           f"the training envs' seeds stay below the held-out {HELD_OUT_SEED}")
+    _check_out(Path(out), force)
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {str(out)!r} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()):
-        if not force:
-            raise ConfigError(f"--out {str(out)!r} exists and is not empty; pass --force to "
-                              "overwrite it or choose another directory")
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in _RUN_ENTRIES)
-        if foreign:
-            raise ConfigError(f"--out {str(out)!r} holds {', '.join(foreign[:3])}"
-                              f"{', ...' if len(foreign) > 3 else ''}, which pam-train did "
-                              "not write; --force overwrites only an earlier pam-train run: "
-                              "choose another directory")
     if tensorboard:
         try:
             import tensorboard as _tb  # noqa: F401
@@ -343,7 +474,13 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         check_writable_folder(out)
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    for entry in _RUN_ENTRIES:  # --force: the earlier run's files, nothing else
+    command = command or (f"{PROG} --algo {algo} --timesteps {total} --seed {seed} "
+                          f"--out {out}")
+    # The marker first: a run stopped at any point from here on can be replaced.
+    (out / RUN_MARKER).write_text(json.dumps(
+        {"written_by": PROG, "algorithm": algo.upper(), "env_id": ENV_ID,
+         "command": command}, indent=2) + "\n")
+    for entry in _RUN_ENTRIES[1:]:  # --force: the earlier run's files, nothing else
         path = out / entry
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
@@ -374,28 +511,41 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         "normalize": cfg.normalize, "timesteps": total, "seed": seed,
         "training_env_seeds": list(range(seed, seed + cfg.n_envs)),
         "held_out_env_seeds": list(range(HELD_OUT_SEED, HELD_OUT_SEED + eval_episodes)),
-        "command": command or f"{PROG} --algo {algo} --timesteps {total} --seed {seed} "
-                              f"--out {out}",
+        "command": command,
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
                     "platform": platform.platform()},
         "versions": _versions(),
     }
+    learned = False
     try:
-        model.learn(total_timesteps=total, callback=cbs, progress_bar=False)
+        try:
+            model.learn(total_timesteps=total, callback=cbs, progress_bar=False)
+        finally:
+            env.close()
+        learned = True
+        return _finish(model, out, cfg, card, held, eval_episodes, t0)
     except KeyboardInterrupt as err:
-        ckpt = interrupted_checkpoint(out, model.num_timesteps)
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
-        model.save(ckpt)
-        norm = model.get_vec_normalize_env()
-        if norm is not None:  # named as the loader looks for it (pam_gym.baselines.files)
-            norm.save(str(stats_path_for(ckpt)))
-        card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
-                    wall_clock_s=round(time.perf_counter() - t0, 1), checkpoint=str(ckpt))
-        (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+        with _no_sigint():  # a second Ctrl-C does not cut the checkpoint in half
+            if learned:  # stopped while saving or scoring the final model: it may be partial
+                for name in (FINAL_MODEL, VECNORMALIZE):
+                    (out / name).unlink(missing_ok=True)
+            ckpt = interrupted_checkpoint(out, model.num_timesteps)
+            ckpt.parent.mkdir(parents=True, exist_ok=True)
+            model.save(ckpt)
+            norm = model.get_vec_normalize_env()
+            if norm is not None:  # named as the loader looks for it (baselines.files)
+                norm.save(str(stats_path_for(ckpt)))
+            card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
+                        wall_clock_s=round(time.perf_counter() - t0, 1),
+                        checkpoint=str(ckpt))
+            (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
         err.checkpoint = str(ckpt)  # type: ignore[attr-defined]
         raise
-    finally:
-        env.close()
+
+
+def _finish(model: Any, out: Path, cfg: TrainConfig, card: dict[str, Any], held: Any,
+            eval_episodes: int, t0: float) -> RunResult:
+    """Save the trained model, score it on the held-out references, write the card."""
     wall = time.perf_counter() - t0
     model.save(out / FINAL_MODEL)
     norm = model.get_vec_normalize_env()
@@ -420,35 +570,40 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``pam-train`` entry point; returns the exit status (see the module docs)."""
+    """The ``pam-train`` entry point; returns the exit status (see the module docs).
+
+    A Ctrl-C at any point ends it with one line on stderr and exit status 130.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
-    if args.algo not in ALGOS:
-        print(f"{PROG}: error: unknown algorithm {args.algo!r}; choose one of "
-              f"{', '.join(ALGOS)}", file=sys.stderr)
-        return 2
+    args, card = None, None
     try:
+        args = _parser().parse_args(argv)
+        if args.algo not in ALGOS:
+            fail(PROG, f"--algo {args.algo}: unknown algorithm; choose one of "
+                 f"{', '.join(ALGOS)}")
         card = train(args.algo, args.out, timesteps=args.timesteps, seed=args.seed,
                      config=args.config, eval_freq=args.eval_freq,
                      eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
                      tensorboard=args.tensorboard, progress=not args.no_progress,
                      force=args.force, command=shlex.join([PROG, *argv]))
+        f = card["held_out_final"]
+        print(f"{PROG}: {card['algorithm']} done in {card['wall_clock_s']:.0f} s, "
+              f"{card['timesteps_done']} steps; held-out mean return {f['mean_return']:.1f}, "
+              f"mean |error| {f['mean_abs_error_mm']:.3f} mm; saved to {args.out}")
+        return 0
     except (ConfigError, MissingExtraError) as err:
         fail(PROG, err)
     except KeyboardInterrupt as err:
+        if args is not None and not args.no_progress:
+            sys.stderr.write("\n")  # off the progress bar's line
         where = getattr(err, "checkpoint", None)
         if where:
-            print(f"\n{PROG}: interrupted; the current model is saved as {where} (periodic "
-                  f"checkpoints beside it); score it with pam-eval --controller {args.algo} "
-                  f"--model {where}", file=sys.stderr)
-        else:
-            print(f"\n{PROG}: interrupted before training started", file=sys.stderr)
-        return 130
-    f = card["held_out_final"]
-    print(f"{PROG}: {card['algorithm']} done in {card['wall_clock_s']:.0f} s, "
-          f"{card['timesteps_done']} steps; held-out mean return {f['mean_return']:.1f}, "
-          f"mean |error| {f['mean_abs_error_mm']:.3f} mm; saved to {args.out}")
-    return 0
+            return interrupted(PROG, f"the current model is saved as {where} (periodic "
+                               "checkpoints beside it); score it with pam-eval "
+                               f"--controller {args.algo} --model {where}")
+        if card is not None:
+            return interrupted(PROG, f"after training; the run is complete in {args.out}")
+        return interrupted(PROG, "before training started; nothing was trained")
 
 
 if __name__ == "__main__":

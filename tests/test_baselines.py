@@ -236,7 +236,7 @@ def test_force_replaces_an_earlier_run(tmp_path):
     out = tmp_path / "run"
     (out / "checkpoints").mkdir(parents=True)
     (out / "checkpoints" / "model_999_steps.zip").write_bytes(b"old")
-    (out / "model_card.json").write_text('{"old": true}')
+    (out / "model_card.json").write_text('{"algorithm": "TD3", "env_id": "PAM-Track-v0"}')
     train("td3", out, timesteps=150, config=_tiny_config("td3", tmp_path), eval_freq=0,
           eval_episodes=1, checkpoint_freq=10_000, force=True)
     assert not (out / "checkpoints" / "model_999_steps.zip").exists()
