@@ -16,15 +16,24 @@ executor       what runs where
                ``concurrent.futures.ProcessPoolExecutor`` with that many processes, started
                with the ``spawn`` method (a child forked from a parent that runs threads,
                as numba, tqdm or torch may, can deadlock; spawned workers load the
-               compiled kernels from numba's on-disk cache). Workers ignore Ctrl-C (the
-               parent cancels what has not started) and exit within a second if the
-               parent is killed
+               compiled kernels from numba's on-disk cache). Workers ignore Ctrl-C
+               from their start (the parent cancels what has not started) and exit
+               within a second if the parent is killed
 ``ray``        Ray tasks (``num_cpus=1``, one retry if a worker dies): on a local Ray
                started for the run (``ray.init(num_cpus=workers)``, shut down at the end)
                or, with ``address``, an existing cluster (``ray.init(address=...)``, left
                running). The cluster's nodes need pam-gym installed (the same version) so
                that the tasks can import it. Optional: ``pip install "pam-gym[ray]"``
 =============  ==============================================================================
+
+An ``address`` of the form ``HOST:PORT`` or ``ray://HOST:PORT`` is probed when the
+executor is made, before anything runs: it must accept a TCP connection and answer the
+opening of an HTTP/2 connection (Ray's GCS and Ray Client both speak gRPC, which runs on
+HTTP/2), each within :data:`RAY_CONNECT_TIMEOUT_S`. ``ray.init`` itself retries an
+address that does not answer for many minutes, so an unreachable or mistyped address
+(nothing listening, a firewall that drops the packets, another kind of server) is a
+``ValueError`` within seconds instead. Other forms (``auto``) are Ray's to resolve, and
+any failure of ``ray.init`` is a ``ValueError`` too.
 
 Work is kept at two items per worker in flight, so results stream back as they finish
 and an interrupted run has little queued work to cancel. A function registered at run
@@ -42,11 +51,13 @@ import logging
 import multiprocessing
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,9 +67,11 @@ __all__ = [
     "InlineExecutor",
     "LostCase",
     "ProcessExecutor",
+    "RAY_CONNECT_TIMEOUT_S",
     "RayExecutor",
     "default_workers",
     "make_executor",
+    "probe_ray_address",
     "ray_available",
 ]
 
@@ -68,6 +81,15 @@ EXECUTORS: tuple[str, ...] = ("local", "ray")
 #: Object store of a local Ray started for a run, bytes: results are small rows, and the
 #: machine is shared (Ray's default is 30 % of the RAM).
 _RAY_OBJECT_STORE_BYTES = 200 * 1024**2
+
+RAY_CONNECT_TIMEOUT_S = 10.0
+"""Seconds a Ray ``address`` gets to accept a connection, and again to answer it (module
+docs): at most twice this before an unreachable cluster is an error."""
+
+#: The client's opening of an HTTP/2 connection (RFC 9113 section 3.4): the preface and
+#: an empty SETTINGS frame. A server answers with a SETTINGS frame (type 4).
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+_H2_SETTINGS = 0x04
 
 
 @dataclass(frozen=True)
@@ -142,9 +164,28 @@ def _exit_with_parent(parent: int) -> None:
             os._exit(1)
 
 
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread while it starts workers: a child inherits the blocked
+    mask, so a Ctrl-C while it imports (before :func:`_worker_init`) stays pending
+    instead of raising a KeyboardInterrupt traceback in it. The parent still sees the
+    Ctrl-C (at the latest when the mask is restored)."""
+    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: nothing to inherit
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _worker_init() -> None:
     # Ctrl-C goes to the whole process group: let the parent alone decide what stops.
+    # Ignoring discards a Ctrl-C pending since the start (_sigint_blocked); then unblock.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     # A parent killed with SIGKILL leaves its workers blocked on the task queue.
     threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     # One core per worker: keep BLAS / torch (RL controllers) from oversubscribing.
@@ -187,10 +228,10 @@ class ProcessExecutor(Executor):
                 except StopIteration:
                     return
                 try:
-                    running[pool.submit(fn, item)] = i
-                except BrokenProcessPool as err:  # every later item is lost too
-                    lost = LostCase(f"BrokenProcessPool: {err}")
-                    broken.extend([(i, lost)] + [(j, lost) for j, _ in queue])
+                    with _sigint_blocked():  # submit may start a worker process
+                        running[pool.submit(fn, item)] = i
+                except BrokenProcessPool as err:  # no later item is taken: a rerun does them
+                    broken.append((i, LostCase(f"BrokenProcessPool: {err}")))
 
         try:
             fill()
@@ -234,6 +275,8 @@ class RayExecutor(Executor):
             from pam_gym.extras import missing_extra_error
 
             raise missing_extra_error("ray", "--executor ray")
+        if address:
+            probe_ray_address(address)
         self.workers = workers
         self.address = address
         self._started = False
@@ -245,13 +288,20 @@ class RayExecutor(Executor):
         import ray
 
         if not ray.is_initialized():
-            if self.address:
-                ray.init(address=self.address, logging_level=logging.WARNING)
-            else:
-                ray.init(num_cpus=self.workers, include_dashboard=False,
-                         object_store_memory=_RAY_OBJECT_STORE_BYTES,
-                         logging_level=logging.WARNING)
-                self._started = True
+            try:
+                if self.address:
+                    ray.init(address=self.address, logging_level=logging.WARNING)
+                else:
+                    ray.init(num_cpus=self.workers, include_dashboard=False,
+                             object_store_memory=_RAY_OBJECT_STORE_BYTES,
+                             logging_level=logging.WARNING)
+                    self._started = True
+            except Exception as err:  # noqa: BLE001  (ConnectionError, RuntimeError, ...)
+                where = (f"the Ray cluster at --address {self.address}" if self.address
+                         else "a local Ray")
+                text = " ".join(str(err).split())[:300]
+                raise ValueError(f"--executor ray: cannot start or reach {where}: "
+                                 f"{type(err).__name__}: {text}") from None
         self._ray = ray
         return ray
 
@@ -300,6 +350,64 @@ class RayExecutor(Executor):
         return f"ray, {where}"
 
 
+def probe_ray_address(address: str, timeout_s: float | None = None) -> None:
+    """Check that a Ray ``HOST:PORT`` or ``ray://HOST:PORT`` address answers (module docs);
+    other forms (``auto``) pass unchecked.
+
+    :param timeout_s: for the connection, and again for the answer (default
+        :data:`RAY_CONNECT_TIMEOUT_S`)
+    :raises ValueError: nothing answers there, or not as HTTP/2; the message names the
+        address and what to do
+    """
+    timeout = RAY_CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
+    text = address.strip()
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "", text
+    elif scheme != "ray":
+        raise ValueError(f"--address {address}: unknown scheme {scheme + '://'!r}; pass "
+                         "HOST:PORT (a cluster's GCS, e.g. 10.0.0.5:6379), "
+                         "ray://HOST:PORT (Ray Client) or auto")
+    host, colon, port_text = rest.rpartition(":")
+    if not colon or not port_text.isdigit():
+        if scheme:
+            raise ValueError(f"--address {address}: a ray:// address needs a port "
+                             "(ray://HOST:10001)")
+        return  # "auto", "local", ...: Ray resolves them and says if it cannot
+    port = int(port_text)
+    host = host.strip("[]") or "127.0.0.1"
+    fix = ("start the cluster there (ray start --head) or fix --address; without "
+           "--address a local Ray is started for the run")
+    if not 0 < port < 65536:
+        raise ValueError(f"--address {address}: port {port} is not in 1 .. 65535")
+    try:
+        conn = socket.create_connection((host, port), timeout=timeout)
+    except OSError as err:
+        why = (f"no answer within {timeout:g} s" if isinstance(err, TimeoutError)
+               else err.strerror or str(err))
+        raise ValueError(f"--address {address}: cannot connect to {host}:{port} ({why}); "
+                         f"{fix}") from None
+    head: bytes | None = b""
+    with conn:
+        try:
+            conn.settimeout(timeout)
+            conn.sendall(_H2_PREFACE)
+            while len(head) < 9:
+                chunk = conn.recv(9 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+        except TimeoutError:
+            head = None
+        except OSError:
+            pass  # reset: whatever arrived decides
+    if head is None or len(head) < 9 or head[3] != _H2_SETTINGS:
+        what = (f"it did not answer within {timeout:g} s" if head is None
+                else "it answered, but not as HTTP/2")
+        raise ValueError(f"--address {address}: {host}:{port} accepts connections but is "
+                         f"not a Ray cluster ({what}; Ray speaks gRPC); {fix}")
+
+
 def make_executor(executor: str = "local", workers: int | None = None,
                   address: str | None = None) -> Executor:
     """An executor by name (see the module table).
@@ -307,7 +415,8 @@ def make_executor(executor: str = "local", workers: int | None = None,
     :param executor: ``"local"`` or ``"ray"``
     :param workers: processes / CPUs (>= 1); None: :func:`default_workers`
     :param address: Ray cluster address (``executor="ray"`` only)
-    :raises ValueError: an unknown name, workers < 1, an address without Ray, Ray missing
+    :raises ValueError: an unknown name, workers < 1, an address without Ray, Ray missing,
+        or an address that does not answer (:func:`probe_ray_address`)
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
