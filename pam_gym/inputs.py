@@ -11,8 +11,8 @@ a string is not a number and a float is not a seed.
 - Seeds (:func:`check_seed`, :func:`vector_seeds`): an integer (Python ``int`` or a
   numpy integer, not a bool) in [0, 2**63) (:data:`SEED_LIMIT`), or None. Gymnasium
   itself takes any Python int >= 0 (bools included) and refuses numpy integers; pam-gym
-  takes both kinds of integer and keeps every seed inside int64, where results files
-  store it. A vector env takes one seed s (env i gets s + i, so s + num_envs - 1 must
+  takes both kinds of integer and keeps every seed in the int64 range, so any array or
+  file can hold it. A vector env takes one seed s (env i gets s + i, so s + num_envs - 1 must
   stay below the limit) or a list, tuple or 1-D array of ``num_envs`` seeds or Nones.
 - Reset options (:func:`check_reset_options`): None or a dict whose only key is
   ``"reference"``.
@@ -23,9 +23,10 @@ a string is not a number and a float is not a seed.
   vector env takes (num_envs, 1) or (num_envs,). NaN and inf are refused by the kernel
   (``ValueError``), finite values outside [-1, 1] are clipped.
 
-The scalar env's ``step`` tries a fast path first (a float array of shape (1,)) and calls
-:func:`scalar_action` only for anything else, so checking costs the common case a few
-tens of nanoseconds.
+The scalar env's ``step`` tries a fast path first (``action.item()`` is a Python float and
+``action.ndim`` is 1: a float array of shape (1,)) and calls :func:`scalar_action` only
+for anything else, so the common case pays two cheap checks and no conversion
+(``pam-bench`` measures the step).
 """
 
 from __future__ import annotations

@@ -128,6 +128,25 @@ def test_numbers_lists_tuples_and_arrays_of_any_real_dtype_are_the_same_action(
     assert np.array_equal(obs, obs2) and rew == rew2 and info == info2
 
 
+class _ArrayLike:
+    """Any object with ``__array__`` (a torch tensor, a pandas Series) is an array."""
+
+    def __init__(self, values: list) -> None:
+        self.values = values
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        return np.asarray(self.values, dtype=dtype)
+
+
+def test_objects_with_dunder_array_are_actions_checked_like_arrays() -> None:
+    assert _env().step(_ArrayLike([0.5]))[4]["voltage"] == 1.25
+    assert np.array_equal(_venv().step(_ArrayLike([[0.5]] * N))[4]["voltage"], [1.25] * N)
+    with pytest.raises(TypeError, match="has dtype bool, which is not a real number type"):
+        _env().step(_ArrayLike([True]))
+    with pytest.raises(TypeError, match="has dtype <U3"):
+        _venv().step(_ArrayLike(["0.5"] * N))
+
+
 @pytest.mark.parametrize("shape", [(1, 1), (2,), (0,), (1, 1, 1)])
 def test_an_action_of_another_shape_than_1_or_scalar_is_refused(shape: tuple) -> None:
     with pytest.raises(ValueError, match=rf"has shape \({shape[0]},"):
