@@ -29,15 +29,25 @@ as it finishes (any order: the executor streams them), and returns the study's f
 cases sorted by experiment, controller and point. Stopped by Ctrl-C, by ``max_cases`` or
 by a lost worker, it keeps what finished; the same call again computes only the rest.
 Every executor gives the same numbers (a case is a pure function of its fields).
+
+A case that ended in ``error`` (an exception that is not a plant failure: a controller
+bug, a missing file) is computed again by the next run, since its cause may have been
+fixed; ``terminated`` and ``diverged`` cases are results of the plant and are kept. The
+cases are generated as the executor asks for them (:meth:`pam_gym.eval.studies.Study.cases`
+is a generator), so a run holds the finished cases and the few in flight, not a list of
+the whole study. The run holds its folder as the one writer
+(:func:`pam_gym.eval.folder_owner.own_folder`): a second run into the same folder is
+refused while the first one lives.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +55,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pam_gym.eval.cases import CASE_COLUMNS, run_case
+from pam_gym.eval.cases import CASE_COLUMNS, Case, run_case
+from pam_gym.eval.folder_owner import own_folder
 from pam_gym.eval.studies import Study
 from pam_gym.eval.study_folder import CASES_FILE, append_case, open_study_folder
 
@@ -63,6 +74,8 @@ class StudyResult:
     :param n_total: cases the study has
     :param n_computed: cases computed by this run
     :param n_reused: cases found finished in the folder
+    :param n_retried: cases found ended in ``error`` and computed again (this run's
+        ``max_cases`` permitting; counted in ``n_computed`` once computed)
     :param lost: ``(key, message)`` of cases the executor lost (not recorded: a rerun
         computes them)
     :param wall_s: wall-clock time of this run's computing, s
@@ -77,6 +90,7 @@ class StudyResult:
     n_total: int
     n_computed: int = 0
     n_reused: int = 0
+    n_retried: int = 0
     lost: list[tuple[tuple[str, str, int], str]] = field(default_factory=list)
     wall_s: float = 0.0
     sim_s: float = 0.0
@@ -126,6 +140,7 @@ def run_study(
     progress: bool | None = None,
     on_case: Callable[[dict[str, Any]], None] | None = None,
     on_warning: Callable[[str], None] | None = None,
+    on_info: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run the study's missing cases into ``out`` (module docs).
 
@@ -140,12 +155,13 @@ def run_study(
     :param progress: tqdm bar on stderr; None: only on a terminal
     :param on_case: called with each finished row, in completion order
     :param on_warning: called with a one-line warning (the code changed since the study
-        began); default ``warnings.warn``
-    :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study
+        began; lines of ``cases.jsonl`` that are not cases); default ``warnings.warn``
+    :param on_info: called with a one-line note before computing (``recomputing 2 failed
+        cases ...``); default: none
+    :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study,
+        an evaluation, or being written by another process
     """
-    from tqdm.auto import tqdm
-
-    from pam_gym.eval.executors import Executor, LostCase, make_executor
+    from pam_gym.eval.executors import Executor, make_executor
 
     if max_cases is not None and (isinstance(max_cases, bool) or not isinstance(
             max_cases, (int, np.integer)) or max_cases < 1):
@@ -154,25 +170,55 @@ def run_study(
     ex = make_executor(executor, workers, address) if own else executor  # fails early
     out = Path(out)
     warn = on_warning or (lambda m: warnings.warn(m, RuntimeWarning, stacklevel=3))
+    try:
+        with own_folder(out, "study"):
+            return _run(study, out, ex, max_cases, progress, on_case, warn, on_info)
+    finally:
+        if own:
+            ex.close()
+
+
+def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool | None,
+         on_case: Callable[[dict[str, Any]], None] | None, warn: Callable[[str], None],
+         on_info: Callable[[str], None] | None) -> StudyResult:
+    from tqdm.auto import tqdm
+
+    from pam_gym.eval.executors import LostCase
+
     done = open_study_folder(study, out, warn)
-    cases = study.cases()
-    wanted = {c.key for c in cases}
-    reused = [done[c.key] for c in cases if c.key in done]
-    todo = [c for c in cases if c.key not in done]
+    rows = [r for key, r in done.items() if study.has_case(key)]
+    failed = [r for r in rows if r["status"] == "error"]
+    rows = [r for r in rows if r["status"] != "error"]
+    keep = {(r["controller"], r["experiment"], r["point"]) for r in rows}
+    n_todo = study.n_cases - len(keep)
     if max_cases is not None:
-        todo = todo[:max_cases]
-    result = StudyResult(study, pd.DataFrame(columns=list(CASE_COLUMNS)), out, len(wanted),
-                         n_reused=len(reused), executor=ex.describe())
-    rows = list(reused)
-    bar = tqdm(total=len(todo), unit="case", disable=(None if progress is None
+        n_todo = min(n_todo, max_cases)
+    result = StudyResult(study, pd.DataFrame(columns=list(CASE_COLUMNS)), out, study.n_cases,
+                         n_reused=len(rows), n_retried=len(failed), executor=ex.describe())
+    if failed and on_info is not None:
+        on_info(f"recomputing {len(failed)} failed case{'s' if len(failed) > 1 else ''} "
+                f"(status error, e.g. {failed[0]['controller']} on "
+                f"{failed[0]['experiment']}: {failed[0]['error'][:120]})")
+    todo: Iterator[Case] = study.cases(skip=keep)
+    if max_cases is not None:
+        todo = itertools.islice(todo, max_cases)
+    in_flight: dict[int, tuple[str, str, int]] = {}  # what the executor took, by index
+
+    def handed_out() -> Iterator[Case]:
+        for i, case in enumerate(todo):
+            in_flight[i] = case.key
+            yield case
+
+    bar = tqdm(total=n_todo, unit="case", disable=(None if progress is None
                else not progress), leave=False, dynamic_ncols=True)
     n_failed = 0
     start = time.perf_counter()
     try:
         with open(out / CASES_FILE, "a", encoding="utf-8") as fh:
-            for i, outcome in ex.map_unordered(run_case, todo):
+            for i, outcome in ex.map_unordered(run_case, handed_out()):
+                key = in_flight.pop(i)
                 if isinstance(outcome, LostCase):
-                    result.lost.append((todo[i].key, outcome.message))
+                    result.lost.append((key, outcome.message))
                 else:
                     append_case(fh, outcome)
                     rows.append(outcome)
@@ -188,10 +234,10 @@ def run_study(
         result.interrupted = True
     finally:
         bar.close()
-        if own:
-            ex.close()
     result.wall_s = time.perf_counter() - start
-    result.frame = _sorted_frame(
-        [r for r in rows if (r["controller"], r["experiment"], int(r["point"])) in wanted],
-        study)
+    # an error case this run did not get to stays a (failed) result until it is computed
+    computed = {(r["controller"], r["experiment"], r["point"]) for r in rows}
+    rows += [r for r in failed if (r["controller"], r["experiment"], r["point"])
+             not in computed]
+    result.frame = _sorted_frame(rows, study)
     return result

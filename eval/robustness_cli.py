@@ -36,6 +36,7 @@ import argparse
 import shlex
 import sys
 from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -203,8 +204,7 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None,
     :param plan: the arguments already checked by :func:`check` (default: check them
         here; a bad one is one line on stderr and exit status 2)
     """
-    from pam_gym.eval.robustness import run_study
-    from pam_gym.eval.robustness_report import results_table, write_outputs
+    from pam_gym.eval.folder_owner import own_folder
 
     def fail(err: BaseException) -> int:
         sys.stderr.write(f"{PROG}: error: {_one_line(err)}\n")
@@ -215,22 +215,35 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None,
             plan = check(args)  # model paths come back absolute: workers start anywhere
         except ValueError as err:
             return fail(err)
-    study, executor = plan.study, plan.executor
+    command = " ".join([PROG] + [shlex.quote(a) for a in (argv or [])]) if argv else None
+    with ExitStack() as owned:  # one writer, from the first file to the report
+        try:
+            owned.enter_context(own_folder(plan.out, "study", command))
+        except ValueError as err:  # another process writes there, or an evaluation's
+            return fail(err)
+        return _run_owned(args, plan, command, fail)
 
-    n_cases = len(study.cases())
-    print(f"{study.describe()}: {n_cases} cases into {args.out}/ ({executor.describe()})",
-          flush=True)
+
+def _run_owned(args: argparse.Namespace, plan: StudyPlan, command: str | None,
+               fail: Any) -> int:
+    """:func:`run` once it holds the study folder."""
+    from pam_gym.eval.robustness import run_study
+    from pam_gym.eval.robustness_report import results_table, write_outputs
+
+    study, executor = plan.study, plan.executor
+    print(f"{study.describe()}: {study.n_cases} cases into {args.out}/ "
+          f"({executor.describe()})", flush=True)
     with executor:
         try:
             result = run_study(
                 study, plan.out, executor=executor, max_cases=plan.max_cases,
                 progress=getattr(args, "progress", None),
-                on_warning=lambda m: sys.stderr.write(f"{PROG}: warning: {m}\n"))
+                on_warning=lambda m: sys.stderr.write(f"{PROG}: warning: {m}\n"),
+                on_info=lambda m: print(m, flush=True))
         except ValueError as err:  # e.g. --out holds another study
             return fail(err)
         print()
         print(results_table(study, result.frame))
-        command = " ".join([PROG] + [shlex.quote(a) for a in (argv or [])]) if argv else None
         paths = write_outputs(
             result, plots=getattr(args, "plots", True), command=command, executor=executor,
             on_failure=lambda m: sys.stderr.write(f"{PROG}: warning: {m}\n"))
@@ -238,7 +251,8 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None,
     print(f"wrote {len(paths)} files to {result.out}/: " + ", ".join(p.name for p in paths))
     per_worker = ("" if getattr(executor, "address", None) else
                   f"{result.real_time_factor / max(1, executor.workers):.1f}x per worker, ")
-    print(f"computed {result.n_computed} cases ({result.n_reused} reused) in "
+    retried = f", {result.n_retried} failed before" if result.n_retried else ""
+    print(f"computed {result.n_computed} cases ({result.n_reused} reused{retried}) in "
           f"{result.wall_s:.1f} s: {result.cases_per_s:.2f} cases/s, real-time factor "
           f"{result.real_time_factor:.1f}x ({per_worker}{executor.describe()})")
     counts = result.frame["status"].value_counts().to_dict() if len(result.frame) else {}

@@ -151,7 +151,6 @@ def worst_cases(frame: pd.DataFrame, study: Study) -> list[Case]:
 
     Monte Carlo: over the sampled plants (not the nominal one); sweep: over the grid.
     """
-    by_key = {c.key: c for c in study.cases()}
     out = []
     for exp in study.experiments:
         metric = primary_metric(exp)
@@ -161,7 +160,7 @@ def worst_cases(frame: pd.DataFrame, study: Study) -> list[Case]:
             g = g[np.isfinite(g[metric].to_numpy(dtype=float))]
             if len(g):
                 point = int(g.loc[g[metric].idxmax(), "point"])
-                out.append(by_key[(ctrl, exp, point)])
+                out.append(study.case((ctrl, exp, point)))
     return out
 
 

@@ -10,7 +10,7 @@ computes and this module how it is shown:
   :func:`pam_gym.eval.study_summary.summarize`; sweep: the headline columns of each case.
 - :func:`results_table`: the table the CLI prints. Monte Carlo: :func:`summary_table`,
   cells "median / p95 / worst (#sample)"; sweep: :func:`sweep_table`, one row per grid
-  value.
+  value with a finished case.
 - the sections of ``report.md`` (:func:`report_markdown`). Monte Carlo: the table, the
   distribution and "what hurts" (:func:`pam_gym.eval.study_summary.sensitivity`); sweep:
   the table.
@@ -72,17 +72,20 @@ def summary_table(summary: pd.DataFrame, markdown: bool = False) -> str:
 
 
 def sweep_table(frame: pd.DataFrame, study: SweepStudy, markdown: bool = False) -> str:
-    """The sweep tables, one per experiment: a row per grid value, the headline error
-    (mm) of each controller as columns; a failed case shows how it ended."""
+    """The sweep tables, one per experiment: a row per grid value with a finished case,
+    the headline error (mm) of each controller as columns (``.``: not finished yet); a
+    failed case shows how it ended. The grid values with no finished case are counted
+    under the table, not listed (a partial sweep of 10^5 values has 10^5 of them)."""
     name = study.grid.name
     index = {(r["controller"], r["experiment"], int(r["point"])): r
              for _, r in frame.iterrows()}
     blocks = []
     for e in study.experiments:
         metric = primary_metric(e)
+        points = sorted({int(p) for p in frame.loc[frame["experiment"] == e, "point"]})
         rows = []
-        for j, v in enumerate(study.grid.values):
-            cells = [f"{v:.4g}"]
+        for j in points:
+            cells = [f"{study.grid.value(j):.4g}"]
             for c in study.controllers:
                 r = index.get((c, e, j))
                 cells.append("." if r is None else _fmt(r[metric]) if r["status"] == "ok"
@@ -90,6 +93,11 @@ def sweep_table(frame: pd.DataFrame, study: SweepStudy, markdown: bool = False) 
             rows.append(cells)
         what = "max error" if metric == "max_error_mm" else "S.S. error"
         table = format_table([name, *study.controllers], rows, markdown)
+        missing = study.grid.n - len(points)
+        if missing:
+            table += (f"\n\n{missing} of {study.grid.n} values not computed yet (rerun the "
+                      "same command)" if markdown else f"\n({missing} of {study.grid.n} "
+                      "values not computed yet)")
         blocks.append(f"### {e}: {what} (mm)\n\n{table}" if markdown
                       else f"{e}: {what} (mm)\n{table}")
     return "\n\n".join(blocks)

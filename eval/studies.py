@@ -63,6 +63,14 @@ curve shows the quantity, not the noise. :meth:`Study.plant` gives a point's pla
 and noise seed from the study's settings alone: sample ``i`` is the same plant whatever
 ``n``, so a 50-sample study grows into a 200-sample one (the fingerprint,
 :meth:`Study.fingerprint`, leaves out ``n`` and the controllers and experiments).
+
+Size. A study has at most :data:`MAX_POINTS` points. Its points are a ``range`` and its
+cases a generator (:meth:`Study.cases`): a point's plant is made when its cases are
+reached, so neither costs memory in proportion to the study's size.
+
+Models. A controller that loads a trained model enters the fingerprint with the SHA-256
+of each file it loads (:mod:`pam_gym.eval.model_digests`), so a model retrained at the
+same path is a different study.
 """
 
 from __future__ import annotations
@@ -72,13 +80,14 @@ import hashlib
 import json
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Container, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
 from pam_gym.eval.cases import NOMINAL_POINT, Case
+from pam_gym.eval.model_digests import model_digests
 from pam_gym.eval.suite import validate
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams
@@ -86,6 +95,7 @@ from pam_gym.quantities import QUANTITIES
 from pam_gym.randomization import DomainRandomization, Relative
 
 __all__ = [
+    "MAX_POINTS",
     "MonteCarloStudy",
     "STUDY_RANDOMIZATION",
     "Study",
@@ -113,6 +123,12 @@ STUDY_RANDOMIZATION = DomainRandomization(
 """The Monte Carlo study's distribution (module table)."""
 
 _FORMAT_VERSION = 2  # of study.json / cases.jsonl; part of the fingerprint
+
+MAX_POINTS = 100_000
+"""The most points a study may have (Monte Carlo samples, or sweep grid values): at
+about 0.3 s per case and 5 experiments, 10^5 points are weeks of one core per
+controller, and the cases' file ``cases.jsonl`` then holds about 0.5 GB per controller.
+More is refused rather than started."""
 
 
 def _noise_seed(*entropy: int) -> int:
@@ -145,10 +161,18 @@ class Study(ABC):
     control_hz: float
     controller_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
+    models: Mapping[str, Mapping[str, Any]] = field(init=False, repr=False, compare=False)
+    """Digests of the model files the controllers load
+    (:func:`pam_gym.eval.model_digests.model_digests`), computed when the study is made."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "models", model_digests(self.controllers,
+                                                         self.controller_overrides))
+
     @property
     @abstractmethod
-    def points(self) -> list[int]:
-        """Point indices in run order."""
+    def points(self) -> range:
+        """Point indices in run order (a ``range``: no list of the points is held)."""
 
     @abstractmethod
     def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
@@ -176,19 +200,56 @@ class Study(ABC):
     def _what(self) -> str:
         """The first part of :meth:`describe`."""
 
-    def cases(self) -> list[Case]:
-        """Every case, ordered point by point (a partial study holds whole, paired points)."""
-        out = []
+    @property
+    def n_cases(self) -> int:
+        """How many cases the study has (points x experiments x controllers)."""
+        return len(self.points) * len(self.experiments) * len(self.controllers)
+
+    def has_case(self, key: tuple[str, str, int]) -> bool:
+        """Whether ``(controller, experiment, point)`` is one of the study's cases (O(1))."""
+        ctrl, exp, point = key
+        return ctrl in self.controllers and exp in self.experiments and point in self.points
+
+    def cases(self, skip: Container[tuple[str, str, int]] = ()) -> Iterator[Case]:
+        """Every case, ordered point by point (a partial study holds whole, paired points).
+
+        A generator: each point's plant is made when its cases are reached, so a study
+        of many points costs memory for the cases in flight only.
+
+        :param skip: keys ``(controller, experiment, point)`` to leave out (the finished
+            ones); a point with every case left out is passed without making its plant
+        """
+        overrides = {c: tuple(sorted(dict(self.controller_overrides.get(c, {})).items()))
+                     for c in self.controllers}
         for point in self.points:
+            keys = [(c, e, point) for e in self.experiments for c in self.controllers
+                    if (c, e, point) not in skip]
+            if not keys:
+                continue
             params, lab, noise = self.plant(point)
-            for exp in self.experiments:
-                for ctrl in self.controllers:
-                    ov = tuple(sorted(dict(self.controller_overrides.get(ctrl, {})).items()))
-                    out.append(Case(ctrl, exp, point, params, lab, noise, self.control_hz, ov))
-        return out
+            for ctrl, exp, _ in keys:
+                yield Case(ctrl, exp, point, params, lab, noise, self.control_hz,
+                           overrides[ctrl])
+
+    def case(self, key: tuple[str, str, int]) -> Case:
+        """The case ``(controller, experiment, point)``, as :meth:`cases` makes it.
+
+        :raises KeyError: not a case of this study
+        """
+        if not self.has_case(key):
+            raise KeyError(key)
+        ctrl, exp, point = key
+        params, lab, noise = self.plant(point)
+        ov = tuple(sorted(dict(self.controller_overrides.get(ctrl, {})).items()))
+        return Case(ctrl, exp, point, params, lab, noise, self.control_hz, ov)
 
     def settings(self) -> dict[str, Any]:
-        """What defines the cases (JSON-able); the fingerprint hashes it."""
+        """What defines the cases (JSON-able); the fingerprint hashes it.
+
+        ``models`` (only when a controller loads a model): the digests of
+        :attr:`models`, so that a model replaced at the same path is a different study."""
+        models = {"models": {c: dict(d) for c, d in sorted(self.models.items())}
+                  } if self.models else {}
         return {
             "format": _FORMAT_VERSION,
             "kind": self.kind,
@@ -198,6 +259,7 @@ class Study(ABC):
             "control_hz": float(self.control_hz),
             "controller_overrides": {c: {k: repr(v) for k, v in sorted(dict(o).items())}
                                      for c, o in sorted(self.controller_overrides.items())},
+            **models,
             **self._definition(),
         }
 
@@ -225,9 +287,10 @@ class MonteCarloStudy(Study):
     distribution: DomainRandomization
 
     @property
-    def points(self) -> list[int]:
-        """The nominal plant first, then samples 0 .. n-1."""
-        return [NOMINAL_POINT, *range(self.n)]
+    def points(self) -> range:
+        """The nominal plant first (:data:`pam_gym.eval.cases.NOMINAL_POINT` = -1), then
+        samples 0 .. n-1."""
+        return range(NOMINAL_POINT, self.n)
 
     def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
         if point == NOMINAL_POINT:
@@ -264,7 +327,8 @@ class MonteCarloStudy(Study):
 
 @dataclass(frozen=True)
 class SweepGrid:
-    """A one-quantity grid: ``n`` points from ``low`` to ``high`` (``numpy.linspace``).
+    """A one-quantity grid: ``n`` points from ``low`` to ``high``, the values of
+    ``numpy.linspace(low, high, n)`` (:meth:`value` computes one without the others).
 
     :param name: a key of :data:`pam_gym.quantities.QUANTITIES`
     :param low: first value, in the quantity's unit
@@ -279,8 +343,22 @@ class SweepGrid:
 
     @property
     def values(self) -> list[float]:
-        """The grid, in the quantity's unit."""
-        return [float(v) for v in np.linspace(self.low, self.high, self.n)]
+        """The grid, in the quantity's unit (a list of ``n`` values: for a long grid,
+        prefer :meth:`value`)."""
+        return [self.value(i) for i in range(self.n)]
+
+    def value(self, i: int) -> float:
+        """Grid value ``i`` (0 .. n-1), bit for bit ``numpy.linspace``'s: ``low + i *
+        step`` with ``step = (high - low) / (n - 1)``, and ``high`` itself last."""
+        if not 0 <= i < self.n:
+            raise IndexError(f"grid index {i} outside 0 .. {self.n - 1}")
+        if i == self.n - 1:
+            return float(self.high)
+        delta = float(self.high) - float(self.low)
+        step = delta / (self.n - 1)
+        if step == 0.0:  # a subnormal delta, as numpy handles it
+            return float(i) / (self.n - 1) * delta + float(self.low)
+        return float(i) * step + float(self.low)
 
     def __str__(self) -> str:
         return f"{self.name}={self.low:g}:{self.high:g}:{self.n}"
@@ -297,13 +375,13 @@ class SweepStudy(Study):
     grid: SweepGrid
 
     @property
-    def points(self) -> list[int]:
+    def points(self) -> range:
         """Grid indices 0 .. n-1."""
-        return list(range(self.grid.n))
+        return range(self.grid.n)
 
     def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
         params, lab = QUANTITIES[self.grid.name].apply(self.params, self.lab,
-                                                       self.grid.values[point])
+                                                       self.grid.value(point))
         return params, lab, _noise_seed(self.seed, 0, 2)
 
     @property
@@ -311,14 +389,16 @@ class SweepStudy(Study):
         return self.grid.name
 
     def point_label(self, point: int) -> str:
-        return f"{self.grid.values[point]:.4g}"
+        return f"{self.grid.value(point):.4g}"
 
     @property
     def title(self) -> str:
         return f"Sweep of {self.grid.name}"
 
     def _definition(self) -> dict[str, Any]:
-        return {"sweep": {"name": self.grid.name, "values": self.grid.values}}
+        g = self.grid
+        return {"sweep": {"name": g.name, "low": float(g.low), "high": float(g.high),
+                          "n": int(g.n)}}
 
     def _what(self) -> str:
         return f"sweep {self.grid}"
@@ -328,7 +408,7 @@ def parse_sweep(text: str) -> SweepGrid:
     """``"NAME=LO:HI:N"`` -> :class:`SweepGrid`.
 
     :raises ValueError: malformed text, an unknown name (the valid ones are listed),
-        N < 2, LO >= HI or non-finite bounds
+        N < 2 or above :data:`MAX_POINTS`, LO >= HI or non-finite bounds
     """
     example = "e.g. payload_kg=0.45:3.0:12"
     name, sep, grid = str(text).partition("=")
@@ -343,18 +423,30 @@ def parse_sweep(text: str) -> SweepGrid:
     except ValueError:
         raise ValueError(f"--sweep {text!r}: LO and HI must be numbers and N an integer, "
                          f"{example}") from None
-    if not (math.isfinite(low) and math.isfinite(high)):
-        raise ValueError(f"--sweep {text!r}: LO and HI must be finite")
-    if n < 2:
-        raise ValueError(f"--sweep {text!r}: N = {n} must be >= 2 (the number of points)")
-    if not low < high:
-        raise ValueError(f"--sweep {text!r}: LO = {low:g} must be below HI = {high:g}")
-    return SweepGrid(name, low, high, n)
+    grid = SweepGrid(name, low, high, n)
+    _check_grid(grid, text)
+    return grid
 
 
 def _check_name(name: str) -> None:
     if name not in QUANTITIES:
         raise ValueError(f"unknown sweep quantity {name!r}; valid: {', '.join(QUANTITIES)}")
+
+
+def _check_grid(g: SweepGrid, text: str) -> None:
+    n, low, high = g.n, g.low, g.high
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise ValueError(f"--sweep {text!r}: N = {n!r} must be an integer (the number of "
+                         "points)")
+    if n < 2:
+        raise ValueError(f"--sweep {text!r}: N = {n} must be >= 2 (the number of points)")
+    if n > MAX_POINTS:
+        raise ValueError(f"--sweep {text!r}: N = {n} is above the cap of {MAX_POINTS} points "
+                         f"(pam_gym.eval.studies.MAX_POINTS); sweep at most {MAX_POINTS}")
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise ValueError(f"--sweep {text!r}: LO and HI must be finite")
+    if not low < high:
+        raise ValueError(f"--sweep {text!r}: LO = {low:g} must be below HI = {high:g}")
 
 
 def _common(controllers, experiments, fidelity, params, control_hz, seed,
@@ -365,6 +457,13 @@ def _common(controllers, experiments, fidelity, params, control_hz, seed,
         raise ValueError("a study's controllers must be registered names (each case is "
                          "rebuilt by name in its worker); register a factory with "
                          "controllers.register")
+    exp_list = [] if experiments is None else (
+        [experiments] if isinstance(experiments, str) else list(experiments))
+    for what, names in (("controller", ctrl_list), ("experiment", exp_list)):
+        twice = [n for i, n in enumerate(names) if n in names[:i]]
+        if twice:  # its cases would be counted twice, and the study never complete
+            raise ValueError(f"{what} {twice[0]!r} given twice to the study; list each "
+                             f"{what} once")
     ctrls, exps, plant = validate(ctrl_list, experiments, 1, fidelity, params, control_hz)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"study seed = {seed!r} must be an integer >= 0")
@@ -408,6 +507,10 @@ def monte_carlo(
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"the number of samples (--robustness) = {n!r} must be an "
                          "integer >= 1")
+    if n > MAX_POINTS:
+        raise ValueError(f"the number of samples (--robustness) = {n} is above the cap of "
+                         f"{MAX_POINTS} (pam_gym.eval.studies.MAX_POINTS); draw at most "
+                         f"{MAX_POINTS}")
     common = _common(controllers, experiments, fidelity, params, control_hz, seed,
                      controller_overrides)
     lab = common["lab"]
@@ -433,14 +536,21 @@ def sweep(
     """A one-quantity sweep, everything else nominal (module docs).
 
     :param grid: ``"NAME=LO:HI:N"`` or a :class:`SweepGrid`; NAME a key of
-        :data:`pam_gym.quantities.QUANTITIES`, LO and HI in its unit
-    :raises ValueError: bad arguments, or a grid point that is not a valid plant or rig
+        :data:`pam_gym.quantities.QUANTITIES`, LO and HI in its unit; at most
+        :data:`MAX_POINTS` points
+    :raises ValueError: bad arguments, or a grid end that is not a valid plant or rig.
+        The ends decide for the whole grid: the plant's and the rig's limits are
+        monotone in each quantity (each is a bound on one quantity, or, for the
+        workspace, grows with the supply pressure and falls with the stiffness), so the
+        values one quantity may take form an interval, as
+        ``DomainRandomization.check`` relies on too.
     """
     g = parse_sweep(grid) if isinstance(grid, str) else grid
     _check_name(g.name)
+    _check_grid(g, str(g))
     common = _common(controllers, experiments, fidelity, params, control_hz, seed,
                      controller_overrides)
-    for v in g.values:
+    for v in (g.low, g.high):
         try:
             QUANTITIES[g.name].apply(common["params"], common["lab"], v)
         except ValueError as err:
