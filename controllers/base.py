@@ -1,8 +1,9 @@
-"""The controller protocol and the small base class every built-in controller shares.
+"""The controller protocols and the small base class every built-in controller shares.
 
 A controller sees only the observation (``pam_gym.observation``: what the rig measures,
 the reference and its own last command); it never sees the environment's ``info``.
-The loop is::
+
+Two protocols. :class:`Controller` acts on one rig::
 
     ctrl = controllers.make("pismc")
     ctrl.reset(dt_s=1e-3, observation_space=env.observation_space,
@@ -10,6 +11,28 @@ The loop is::
     obs, info = env.reset(seed=0)
     while True:
         obs, reward, terminated, truncated, info = env.step(ctrl.act(obs))
+
+:class:`BatchController` acts on ``n`` independent rigs at once, one row each::
+
+    ctrl.reset_batch(n, dt_s=1e-3, observation_space=single_observation_space,
+                     action_space=single_action_space)
+    actions = ctrl.act_batch(obs)      # obs (n, 9) -> actions (n, 1), float32
+
+``reset_batch(n, *, dt_s, observation_space, action_space, u_max_v=2.5)`` clears the
+state of n rigs (the spaces are those of ONE rig: Box (9,) and Box (1,)), and
+``act_batch(obs)`` takes an (n, 9) float32 (or float64) batch in the observation layout
+of :mod:`pam_gym.observation` and returns (n, 1) float32 actions inside the action
+space. Row i of the result depends on row i of the inputs only: rig i of a batch gets,
+bit for bit, the actions it gets alone. Every built-in controller is both: its ``reset``
+is ``reset_batch(1, ...)`` and its ``act(obs)`` is ``act_batch(obs[None])[0]``, the same
+compiled code. :func:`is_batched` tells a harness whether it may batch a controller; a
+third-party controller with only ``reset``/``act`` still follows :class:`Controller`,
+and a harness runs it one rig at a time.
+
+Errors: a batch of the wrong shape or a count other than reset_batch's ``n`` is a
+``ValueError`` naming both; a non-float observation a ``TypeError``; a non-finite
+command a :class:`NonFiniteCommandError` (a ``FloatingPointError``) that says which
+rigs failed and carries the other rigs' actions.
 
 Units: the built-in controllers compute a valve command in volts and return the action
 ``u / u_max_v`` (the environment maps the action [-1, 1] linearly onto +-2.5 V).
@@ -29,22 +52,30 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
+from numba import njit
+from numpy.typing import NDArray
 
-from pam_gym.controllers.filters import check_sample_time
-from pam_gym.observation import OBS_SIZE, Measurement, decode
+from pam_gym.controllers.filters import check_batch_size, check_sample_time, clip
+from pam_gym.observation import OBS_SIZE
 
 __all__ = [
+    "BatchController",
     "Controller",
     "BaseController",
-    "gain",
-    "validate_gains",
+    "NonFiniteCommandError",
     "build_gains",
+    "check_observation",
+    "check_observation_batch",
+    "check_spaces",
+    "gain",
+    "is_batched",
+    "validate_gains",
 ]
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the evaluation harness and the registry expect of a controller."""
+    """What the evaluation harness and the registry expect of a controller: one rig."""
 
     name: str
 
@@ -68,6 +99,158 @@ class Controller(Protocol):
         """The action for one observation: float32, shape (1,), inside the action space."""
 
 
+@runtime_checkable
+class BatchController(Protocol):
+    """A controller that steps ``n`` independent rigs at once (module docstring).
+
+    Rig i's actions depend on row i of the observations only, bit for bit the actions
+    the same rig gets alone through :class:`Controller`'s ``reset``/``act``.
+    """
+
+    name: str
+
+    def reset_batch(
+        self,
+        n: int,
+        *,
+        dt_s: float,
+        observation_space: gym.spaces.Box,
+        action_space: gym.spaces.Box,
+        u_max_v: float = 2.5,
+    ) -> None:
+        """Clear the state of ``n`` independent rigs before their episodes.
+
+        :param n: number of rigs (rows of every later batch), >= 1.
+        :param dt_s: sample (control) period, s, the same for every rig.
+        :param observation_space: ONE rig's observation space, Box of shape (9,).
+        :param action_space: ONE rig's action space, Box(-1, 1, (1,)).
+        :param u_max_v: the valve voltage that the action 1.0 stands for, V.
+        """
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """The actions for one observation per rig: (n, 9) float32 in (the layout of
+        :mod:`pam_gym.observation`), (n, 1) float32 out, inside the action space."""
+
+
+def is_batched(ctrl: Any) -> bool:
+    """Whether ``ctrl`` follows :class:`BatchController` (has ``name``, ``reset_batch``
+    and ``act_batch``); a harness runs any other controller one rig at a time."""
+    return isinstance(ctrl, BatchController)
+
+
+class NonFiniteCommandError(FloatingPointError):
+    """A controller computed a non-finite command for one or more rigs of a batch.
+
+    The other rigs' state has advanced normally and their actions are valid.
+
+    :param message: what happened. :param rigs: indices of the failing rigs, int64.
+    :param actions: the batch's actions, (n, 1) float32, NaN at the failing rigs.
+    """
+
+    def __init__(self, message: str, rigs: NDArray[np.int64], actions: NDArray[np.float32]):
+        super().__init__(message)
+        self.rigs = rigs
+        self.actions = actions
+
+
+# --- input checks shared by every built-in controller -------------------------------------
+def check_spaces(owner: str, observation_space: Any, action_space: Any) -> tuple[float, float]:
+    """Check ONE rig's spaces: Box (9,) observations and a Box (1,) action.
+
+    :return: the action bounds (low, high).
+    :raises ValueError: naming the space and the shape expected.
+    """
+    if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (1,):
+        raise ValueError(
+            f"{owner} needs a Box action space of shape (1,) (the valve command), "
+            f"got {action_space!r}; pass one rig's space (a vector env's "
+            "single_action_space)"
+        )
+    if not isinstance(observation_space, gym.spaces.Box) or observation_space.shape != (
+        OBS_SIZE,
+    ):
+        raise ValueError(
+            f"{owner} needs the PAM-Track observation, a Box of shape ({OBS_SIZE},) "
+            f"(pam_gym.observation), got {observation_space!r}; pass one rig's space (a "
+            "vector env's single_observation_space)"
+        )
+    return float(action_space.low[0]), float(action_space.high[0])
+
+
+_F32 = np.dtype(np.float32)
+_ONE = (OBS_SIZE,)
+
+
+def _float_array(obs: Any, owner: str) -> np.ndarray:
+    arr = obs if isinstance(obs, np.ndarray) else np.asarray(obs)
+    if arr.dtype != np.float32 and arr.dtype != np.float64:
+        raise TypeError(
+            f"{owner}: observations must be float32 (the env's dtype) or float64, got "
+            f"dtype {arr.dtype}; pass the env's observation unchanged"
+        )
+    return arr
+
+
+def check_observation(obs: Any, owner: str) -> np.ndarray:
+    """One observation as a float32/float64 array of shape (9,).
+
+    :raises TypeError: another dtype. :raises ValueError: another shape.
+    """
+    if type(obs) is np.ndarray and obs.dtype is _F32 and obs.shape == _ONE:
+        return obs  # the env's observation: the common case, checked in a few 100 ns
+    arr = _float_array(obs, owner)
+    if arr.shape != (OBS_SIZE,):
+        raise ValueError(
+            f"{owner}: one observation of shape ({OBS_SIZE},) expected, got {arr.shape}; "
+            "for a batch of rigs use reset_batch(n, ...) and act_batch(obs)"
+        )
+    return arr
+
+
+def check_observation_batch(obs: Any, n: int, owner: str) -> np.ndarray:
+    """A batch of observations as a float32/float64 array of shape (n, 9).
+
+    :raises TypeError: another dtype. :raises ValueError: another shape, or a number
+        of rows other than the ``n`` of ``reset_batch``.
+    """
+    arr = _float_array(obs, owner)
+    if arr.ndim != 2 or arr.shape[1] != OBS_SIZE:
+        raise ValueError(
+            f"{owner}: act_batch takes a batch of shape (n, {OBS_SIZE}), one observation "
+            f"per row, got shape {arr.shape}"
+        )
+    if arr.shape[0] != n:
+        raise ValueError(
+            f"{owner}: the batch has {arr.shape[0]} rows but reset_batch was given "
+            f"n = {n} rigs; pass one observation per rig, or reset_batch({arr.shape[0]}, "
+            "...) first"
+        )
+    return arr
+
+
+def raise_non_finite(owner: str, out: NDArray[np.float32], obs: np.ndarray,
+                     commands: NDArray[np.float64]) -> None:
+    """Raise :class:`NonFiniteCommandError` for the rigs whose action is NaN."""
+    rigs = np.flatnonzero(np.isnan(out[:, 0]))
+    i = int(rigs[0])
+    raise NonFiniteCommandError(
+        f"{owner} computed a non-finite command ({commands[i]}) from observation "
+        f"{obs[i]} (rig {i}; {rigs.size} of {out.shape[0]} rigs failed)", rigs, out)
+
+
+@njit(cache=True, inline="always")
+def store_action(out: np.ndarray, i: int, u_v: float, u_max_v: float, low: float,
+                 high: float) -> int:
+    """Write rig i's action ``clip(u_v / u_max_v, low, high)`` (float32) into ``out``;
+    NaN and return 1 when the command is not finite, else return 0."""
+    if not math.isfinite(u_v):
+        out[i, 0] = np.nan
+        return 1
+    out[i, 0] = clip(u_v / u_max_v, low, high)
+    return 0
+
+
+# --- gains ----------------------------------------------------------------------------------
 def gain(default: Any, unit: str, constraint: str = "positive", doc: str = "") -> Any:
     """A gain field: ``constraint`` is ``positive`` (> 0), ``nonnegative`` (>= 0),
     ``positive_or_inf`` (> 0, ``math.inf`` allowed: "switched off") or ``bool``; ``unit``
@@ -75,7 +258,6 @@ def gain(default: Any, unit: str, constraint: str = "positive", doc: str = "") -
     return dataclasses.field(
         default=default, metadata={"unit": unit, "constraint": constraint, "doc": doc}
     )
-
 
 def validate_gains(gains: Any) -> None:
     """Check every field of a gains dataclass against its declared constraint.
@@ -140,26 +322,69 @@ def build_gains(gains_cls: type, overrides: dict[str, Any]) -> Any:
 
 
 class BaseController(abc.ABC):
-    """Shared machinery: space checks, observation decoding, volts -> action.
+    """Shared machinery of the built-in classical controllers: both protocols, the space
+    and observation checks, volts -> action.
 
-    Subclasses set ``name`` and ``Gains`` (a frozen dataclass built with :func:`gain`),
-    and implement :meth:`_reset_state` and :meth:`_control` (a
-    :class:`~pam_gym.observation.Measurement` in SI units -> valve command in V).
+    Subclasses set ``name``, ``Gains`` (a frozen dataclass built with :func:`gain`),
+    ``COLUMNS`` (the number of float64 state values per rig) and ``LAST`` (the names of
+    the internals their law records per rig), and implement :meth:`_reset_state` (the
+    constants of the law for ``self.dt_s``) and :meth:`_step` (one sample of every rig,
+    normally one compiled kernel looping over the rigs: decode the observation row, the
+    law in volts, :func:`store_action`). The state of the n rigs is ONE array
+    ``self._st`` of shape (n, COLUMNS + len(LAST)), zeroed by every reset: the law's
+    state in the first COLUMNS columns, the recorded internals after them. Everything
+    numeric happens in the kernel, so :meth:`act` (n = 1) and :meth:`act_batch` run the
+    same code.
 
     :param overrides: gain name -> value, replacing the defaults of ``Gains``.
     """
 
     name: str = "base"
     Gains: ClassVar[type]
+    #: float64 state values per rig
+    COLUMNS: ClassVar[int] = 0
+    #: names of the per-rig internals the law records each sample (see :attr:`last`)
+    LAST: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **overrides: Any) -> None:
         self.gains = build_gains(self.Gains, overrides)
         self.dt_s: float | None = None
+        #: number of rigs of the last reset_batch (1 after reset)
+        self.n = 0
         self.u_max_v = 2.5
         self._low = -1.0
         self._high = 1.0
+        self._st = np.zeros((0, self.COLUMNS + len(self.LAST)))
+        self._stepped = False
 
-    # --- the protocol -----------------------------------------------------------------
+    # --- the protocols --------------------------------------------------------------------
+    def reset_batch(
+        self,
+        n: int,
+        *,
+        dt_s: float,
+        observation_space: gym.spaces.Box,
+        action_space: gym.spaces.Box,
+        u_max_v: float = 2.5,
+    ) -> None:
+        """Clear the state of ``n`` independent rigs; see :class:`BatchController`.
+
+        :raises TypeError: ``n`` not an integer. :raises ValueError: ``n < 1``, a bad
+            sample time, voltage or space.
+        """
+        n = check_batch_size(n)
+        dt_s = check_sample_time(dt_s)
+        u_max = float(u_max_v)
+        if not math.isfinite(u_max) or u_max <= 0.0:
+            raise ValueError(f"u_max_v = {u_max_v!r} must be finite and > 0 V (paper: 2.5)")
+        self._low, self._high = check_spaces(self.name, observation_space, action_space)
+        self.dt_s = dt_s
+        self.u_max_v = u_max
+        self.n = n
+        self._st = np.zeros((n, self.COLUMNS + len(self.LAST)))
+        self._stepped = False
+        self._reset_state()
+
     def reset(
         self,
         *,
@@ -168,62 +393,62 @@ class BaseController(abc.ABC):
         action_space: gym.spaces.Box,
         u_max_v: float = 2.5,
     ) -> None:
-        """Clear all internal state; see :class:`Controller`."""
-        self.dt_s = check_sample_time(dt_s)
-        u_max_v = float(u_max_v)
-        if not math.isfinite(u_max_v) or u_max_v <= 0.0:
-            raise ValueError(f"u_max_v = {u_max_v!r} must be finite and > 0 V (paper: 2.5)")
-        if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (1,):
-            raise ValueError(
-                f"{self.name} needs a Box action space of shape (1,) (the valve command), "
-                f"got {action_space!r}"
-            )
-        if not isinstance(observation_space, gym.spaces.Box) or observation_space.shape != (
-            OBS_SIZE,
-        ):
-            raise ValueError(
-                f"{self.name} needs the PAM-Track observation, a Box of shape ({OBS_SIZE},) "
-                f"(pam_gym.observation), got {observation_space!r}"
-            )
-        self.u_max_v = u_max_v
-        self._low = float(action_space.low[0])
-        self._high = float(action_space.high[0])
-        self._reset_state()
+        """Clear all internal state for one rig: ``reset_batch(1, ...)``; see
+        :class:`Controller`."""
+        self.reset_batch(1, dt_s=dt_s, observation_space=observation_space,
+                         action_space=action_space, u_max_v=u_max_v)
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action for one observation (float32, shape (1,), inside the action space)."""
+    def act_batch(self, obs: np.ndarray) -> NDArray[np.float32]:
+        """The actions of all ``n`` rigs: (n, 9) observations in, (n, 1) float32 out.
+
+        :raises RuntimeError: before :meth:`reset_batch`.
+        :raises NonFiniteCommandError: a rig's command is not finite.
+        """
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
+                               "act_batch()")
+        return self._act(check_observation_batch(obs, self.n, self.name))
+
+    def act(self, obs: np.ndarray) -> NDArray[np.float32]:
+        """The action for one observation (float32, shape (1,), inside the action space):
+        ``act_batch(obs[None])[0]``.
+
+        :raises RuntimeError: before :meth:`reset`, or after a ``reset_batch`` of n > 1.
+        """
         if self.dt_s is None:
             raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        obs = np.asarray(obs)
-        if obs.shape != (OBS_SIZE,):
-            raise ValueError(
-                f"{self.name}: one observation of shape ({OBS_SIZE},) expected, got "
-                f"{obs.shape}; controllers act on one environment at a time"
-            )
-        u_v = float(self._control(decode(obs)))
-        if not math.isfinite(u_v):
-            raise FloatingPointError(
-                f"{self.name} computed a non-finite command ({u_v}) from observation {obs}"
-            )
-        return self.volts_to_action(u_v)
+        if self.n != 1:
+            raise RuntimeError(f"{self.name} was reset for n = {self.n} rigs: use "
+                               "act_batch(obs) with one row per rig, or reset(...) for one")
+        return self._act(check_observation(obs, self.name)[None])[0]
 
-    # --- helpers --------------------------------------------------------------------
-    def volts_to_action(self, u_v: float) -> np.ndarray:
-        """Valve command (V) -> action u / u_max_v, clipped to the action space."""
-        a = min(max(u_v / self.u_max_v, self._low), self._high)
-        return np.array([a], dtype=np.float32)
+    def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
+        out = np.empty((obs.shape[0], 1), np.float32)
+        self._stepped = True
+        if self._step(obs, out):
+            raise_non_finite(self.name, out, obs,
+                             self._st[:, self.COLUMNS + self.LAST.index("u")])
+        return out
 
-    def clip_volts(self, u_v: float) -> float:
-        """Clip a command to +-u_max_v, V."""
-        return min(max(u_v, -self.u_max_v), self.u_max_v)
+    @property
+    def last(self) -> dict[str, NDArray[np.float64]]:
+        """The latest internals of every rig (for plots and tests): name -> array (n,)
+        in SI units, the names in ``LAST``; empty before the first sample after a reset."""
+        if not self._stepped:
+            return {}
+        return {k: self._st[:, self.COLUMNS + j].copy() for j, k in enumerate(self.LAST)}
 
+    # --- for subclasses ---------------------------------------------------------------------
     @abc.abstractmethod
     def _reset_state(self) -> None:
-        """Rebuild filters and clear every state (``self.dt_s`` is set)."""
+        """Prepare the law's constants for ``self.dt_s`` and any state beyond ``self._st``
+        (which reset_batch has zeroed for ``self.n`` rigs)."""
 
     @abc.abstractmethod
-    def _control(self, m: Measurement) -> float:
-        """One sample: measurement in SI units -> valve command, V."""
+    def _step(self, obs: np.ndarray, out: NDArray[np.float32]) -> int:
+        """One sample of every rig: write the actions into ``out`` (n, 1) (NaN for a
+        non-finite command, see :func:`store_action`) and the internals into the LAST
+        columns of ``self._st``; return the number of rigs whose command was not finite."""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, gains={self.gains})"

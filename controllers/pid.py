@@ -30,17 +30,68 @@ open-loop speed per volt; kp = 500 V/m; kd = 30 V/(m/s), a zero near the plant's
 mode of -13.3 1/s from ``tests/test_physics.py``; ki = 1000 V/(m s)). The defaults are
 its result, rounded; no command in the repository reruns the search, and
 ``pam-eval --controller pid`` scores the defaults.
+
+Batches: the state of n rigs is one float64 array (difference, low-pass, integral per
+row) and :func:`_pid_step` runs the law rig by rig in compiled code; ``act`` is the case
+n = 1 (:mod:`pam_gym.controllers.base`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from pam_gym.controllers.base import BaseController, gain
-from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
-from pam_gym.observation import Measurement
+import numpy as np
+from numba import njit
+
+from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.filters import (
+    DIFFERENCE_COLUMNS,
+    LOWPASS_COLUMNS,
+    clip,
+    difference_step,
+    integrator_peek,
+    lowpass_coefficients,
+    lowpass_step,
+)
+from pam_gym.observation import OBS_SCALES, OBS_V_REF, OBS_X_MEAS, OBS_X_REF
 
 __all__ = ["PID", "PIDGains"]
+
+# Columns of a rig's state row.
+_DIFF = 0  # backward difference of x_meas (3 columns)
+_LPF = _DIFF + DIFFERENCE_COLUMNS  # its low-pass (3 columns)
+_INT = _LPF + LOWPASS_COLUMNS  # int e dt, m s
+_COLUMNS = _INT + 1  # then the LAST values
+_INF = math.inf
+
+
+@njit(cache=True)
+def _pid_step(obs: np.ndarray, st: np.ndarray, k: np.ndarray, out: np.ndarray) -> int:
+    """One sample of the PID law for every rig (row) of ``obs``; returns the number of
+    rigs whose command was not finite. ``k``: the constants of :meth:`PID._reset_state`."""
+    c0, c1, dt = k[0], k[1], k[2]
+    kp, ki, kd, kv = k[3], k[4], k[5], k[6]
+    u_max, low, high = k[7], k[8], k[9]
+    bad = 0
+    for i in range(obs.shape[0]):
+        x_meas = np.float64(obs[i, OBS_X_MEAS]) * OBS_SCALES[OBS_X_MEAS]
+        x_ref = np.float64(obs[i, OBS_X_REF]) * OBS_SCALES[OBS_X_REF]
+        v_ref = np.float64(obs[i, OBS_V_REF]) * OBS_SCALES[OBS_V_REF]
+        e = x_ref - x_meas
+        v_f = lowpass_step(st, i, _LPF, difference_step(st, i, _DIFF, x_meas, dt), c0, c1)
+        u_fixed = kp * e + kd * (v_ref - v_f) + kv * v_ref
+        trial = integrator_peek(st[i, _INT], e, dt, -_INF, _INF)
+        u_raw = u_fixed + ki * trial
+        winding = abs(u_raw) > u_max and u_raw * e > 0.0
+        if not winding:
+            st[i, _INT] = trial
+        integral = st[i, _INT]
+        u = clip(u_fixed + ki * integral, -u_max, u_max)
+        L = _COLUMNS
+        st[i, L], st[i, L + 1], st[i, L + 2], st[i, L + 3] = e, v_f, integral, u
+        bad += store_action(out, i, u, u_max, low, high)
+    return bad
 
 
 @dataclass(frozen=True)
@@ -55,7 +106,8 @@ class PIDGains:
 
 
 class PID(BaseController):
-    """PID with filtered derivative, clamping anti-windup and velocity feedforward.
+    """PID with filtered derivative, clamping anti-windup and velocity feedforward, for
+    one rig or a batch (:class:`pam_gym.controllers.base.BatchController`).
 
     :param kp: V/m. :param ki: V/(m s). :param kd: V/(m/s). :param kv: V/(m/s).
     :param derivative_cutoff_hz: Hz.
@@ -63,22 +115,19 @@ class PID(BaseController):
 
     name = "pid"
     Gains = PIDGains
+    COLUMNS = _COLUMNS
+    #: e m, filtered velocity m/s, int e m s, u V
+    LAST = ("e", "v_f", "integral", "u")
+
+    def __init__(self, **overrides: float) -> None:
+        super().__init__(**overrides)
+        self._k = np.zeros(10)
 
     def _reset_state(self) -> None:
-        dt = self.dt_s
-        self._diff = BackwardDifference(dt)
-        self._lpf = LowPass(self.gains.derivative_cutoff_hz, dt)
-        self._int = Integrator(dt)
-        self.last: dict[str, float] = {}
+        g, dt = self.gains, self.dt_s
+        c0, c1 = lowpass_coefficients(g.derivative_cutoff_hz, dt)
+        self._k = np.array([c0, c1, dt, g.kp, g.ki, g.kd, g.kv,
+                            self.u_max_v, self._low, self._high])
 
-    def _control(self, m: Measurement) -> float:
-        g = self.gains
-        e = m.x_ref - m.x_meas
-        v_f = self._lpf(self._diff(m.x_meas))
-        u_fixed = g.kp * e + g.kd * (m.v_ref - v_f) + g.kv * m.v_ref
-        u_raw = u_fixed + g.ki * self._int.peek(e)
-        winding = abs(u_raw) > self.u_max_v and u_raw * e > 0.0
-        integral = self._int.step(e, hold=winding)
-        u = self.clip_volts(u_fixed + g.ki * integral)
-        self.last = {"e": e, "v_f": v_f, "integral": integral, "u": u}
-        return u
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        return _pid_step(obs, self._st, self._k, out)

@@ -55,22 +55,95 @@ at rest.
 The ablation ``square_lambda=False`` ("pismc_unsquared") uses ``lambda`` itself where
 the law has ``lambda^2``: the traditional integral surface ``(d/dt + lambda)^3 int e``
 with the same number, everything else unchanged.
+
+Batches: the state of n rigs is one float64 array (one row per rig: low-pass, the two
+differences, the two integrals) and :func:`_pismc_step` runs the law above rig by rig
+in compiled code; ``act`` is the case n = 1 (:mod:`pam_gym.controllers.base`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from pam_gym.controllers.base import BaseController, gain
-from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
-from pam_gym.observation import Measurement
+import numpy as np
+from numba import njit
+
+from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.filters import (
+    DIFFERENCE_COLUMNS,
+    LOWPASS_COLUMNS,
+    clip,
+    difference_step,
+    integrator_peek,
+    lowpass_coefficients,
+    lowpass_step,
+)
+from pam_gym.observation import (
+    OBS_A_REF,
+    OBS_J_REF,
+    OBS_SCALES,
+    OBS_V_REF,
+    OBS_X_MEAS,
+    OBS_X_REF,
+)
 
 __all__ = ["PISMC", "PISMCGains", "sat"]
+
+# Columns of a rig's state row.
+_LPF = 0  # the position low-pass (3 columns)
+_D1 = _LPF + LOWPASS_COLUMNS  # first difference of x_f (3 columns)
+_D2 = _D1 + DIFFERENCE_COLUMNS  # second difference (3 columns)
+_IE = _D2 + DIFFERENCE_COLUMNS  # int e dt of the surface, m s
+_PI = _IE + 1  # int u_SMC dt of eq 25, m/s^2
+_COLUMNS = _PI + 1  # then the LAST values
+_INF = math.inf
 
 
 def sat(z: float) -> float:
     """Saturation: z clipped to [-1, 1]."""
     return min(max(z, -1.0), 1.0)
+
+
+@njit(cache=True)
+def _pismc_step(obs: np.ndarray, st: np.ndarray, k: np.ndarray, out: np.ndarray) -> int:
+    """One sample of eqs 18, 24, 25 for every rig (row) of ``obs``; returns the number of
+    rigs whose command was not finite. ``k``: the constants of :meth:`PISMC._reset_state`."""
+    c0, c1, dt = k[0], k[1], k[2]
+    l2_3, l2sq_3, l2cube = k[3], k[4], k[5]
+    eta, phi, kp, ki, g_v = k[6], k[7], k[8], k[9], k[10]
+    u_max, low, high = k[11], k[12], k[13]
+    bad = 0
+    for i in range(obs.shape[0]):
+        x_meas = np.float64(obs[i, OBS_X_MEAS]) * OBS_SCALES[OBS_X_MEAS]
+        x_ref = np.float64(obs[i, OBS_X_REF]) * OBS_SCALES[OBS_X_REF]
+        v_ref = np.float64(obs[i, OBS_V_REF]) * OBS_SCALES[OBS_V_REF]
+        a_ref = np.float64(obs[i, OBS_A_REF]) * OBS_SCALES[OBS_A_REF]
+        j_ref = np.float64(obs[i, OBS_J_REF]) * OBS_SCALES[OBS_J_REF]
+        x_f = lowpass_step(st, i, _LPF, x_meas, c0, c1)
+        v_f = difference_step(st, i, _D1, x_f, dt)
+        a_f = difference_step(st, i, _D2, v_f, dt)
+        e = x_f - x_ref
+        de = v_f - v_ref
+        dde = a_f - a_ref
+        ie = integrator_peek(st[i, _IE], e, dt, -_INF, _INF)
+        st[i, _IE] = ie
+        s = dde + l2_3 * de + l2sq_3 * e + l2cube * ie  # eq 18
+        u_smc = (
+            j_ref - l2_3 * dde - l2sq_3 * de - l2cube * e - eta * abs(s) * clip(s / phi, -1.0, 1.0)
+        )  # eq 24
+        trial = integrator_peek(st[i, _PI], u_smc, dt, -_INF, _INF)
+        u_raw = g_v * (kp * u_smc + ki * trial)  # eq 25
+        winding = abs(u_raw) > u_max and u_raw * u_smc > 0.0
+        if not winding:
+            st[i, _PI] = trial
+        integral = st[i, _PI]
+        u = clip(g_v * (kp * u_smc + ki * integral), -u_max, u_max)
+        L = _COLUMNS
+        st[i, L], st[i, L + 1], st[i, L + 2], st[i, L + 3] = e, de, dde, ie
+        st[i, L + 4], st[i, L + 5], st[i, L + 6], st[i, L + 7] = s, u_smc, integral, u
+        bad += store_action(out, i, u, u_max, low, high)
+    return bad
 
 
 @dataclass(frozen=True)
@@ -101,7 +174,8 @@ class PISMCGains:
 
 
 class PISMC(BaseController):
-    """PI sliding-mode controller (eqs 18, 24, 25; the module docstring).
+    """PI sliding-mode controller (eqs 18, 24, 25; the module docstring), for one rig or
+    a batch (:class:`pam_gym.controllers.base.BatchController`).
 
     :param lpf_cutoff_hz: position low-pass cut-off, Hz (100).
     :param lam: lambda, the law uses l2 = lam^2 (10 -> 100 1/s).
@@ -115,6 +189,9 @@ class PISMC(BaseController):
 
     name = "pismc"
     Gains = PISMCGains
+    COLUMNS = _COLUMNS
+    #: e m, de m/s, dde m/s^2, int e m s, s m/s^2, u_SMC m/s^3, int u_SMC m/s^2, u V
+    LAST = ("e", "de", "dde", "ie", "s", "u_smc", "integral", "u")
 
     def __init__(self, **overrides: float | bool) -> None:
         super().__init__(**overrides)
@@ -122,40 +199,17 @@ class PISMC(BaseController):
         self.l2 = g.lam**2 if g.square_lambda else g.lam
         if not g.square_lambda:
             self.name = "pismc_unsquared"
-        #: the latest internals (for plots and tests): e, de, dde, ie, s, u_smc, u
-        self.last: dict[str, float] = {}
+        self._k = np.zeros(14)
 
     def _reset_state(self) -> None:
-        dt = self.dt_s
-        self._lpf = LowPass(self.gains.lpf_cutoff_hz, dt)
-        self._d1 = BackwardDifference(dt)
-        self._d2 = BackwardDifference(dt)
-        self._ie = Integrator(dt)
-        self._pi = Integrator(dt)
-        self.last = {}
+        g, l2, dt = self.gains, self.l2, self.dt_s
+        c0, c1 = lowpass_coefficients(g.lpf_cutoff_hz, dt)
+        self._k = np.array([
+            c0, c1, dt,
+            3.0 * l2, 3.0 * l2**2, l2**3,
+            g.eta, g.phi, g.kp, g.ki, g.gain_v_per_m_s3,
+            self.u_max_v, self._low, self._high,
+        ])
 
-    def _control(self, m: Measurement) -> float:
-        g, l2 = self.gains, self.l2
-        x_f = self._lpf(m.x_meas)
-        v_f = self._d1(x_f)
-        a_f = self._d2(v_f)
-        e = x_f - m.x_ref
-        de = v_f - m.v_ref
-        dde = a_f - m.a_ref
-        ie = self._ie.step(e)
-        s = dde + 3.0 * l2 * de + 3.0 * l2**2 * e + l2**3 * ie  # eq 18
-        u_smc = (
-            m.j_ref
-            - 3.0 * l2 * dde
-            - 3.0 * l2**2 * de
-            - l2**3 * e
-            - g.eta * abs(s) * sat(s / g.phi)
-        )  # eq 24
-        u_raw = g.gain_v_per_m_s3 * (g.kp * u_smc + g.ki * self._pi.peek(u_smc))  # eq 25
-        winding = abs(u_raw) > self.u_max_v and u_raw * u_smc > 0.0
-        integral = self._pi.step(u_smc, hold=winding)
-        u = self.clip_volts(g.gain_v_per_m_s3 * (g.kp * u_smc + g.ki * integral))
-        self.last = {
-            "e": e, "de": de, "dde": dde, "ie": ie, "s": s, "u_smc": u_smc, "u": u,
-        }
-        return u
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        return _pismc_step(obs, self._st, self._k, out)

@@ -83,24 +83,44 @@ command chatters least, and 5 Pa of pressure process noise keeps the chatter low
 velocity and force process noises were set, not searched. No command in the repository
 reruns the grids; ``pam-eval --controller smc`` scores the defaults and
 ``pam-eval --controller smc --robustness N --out DIR`` scores them on perturbed plants.
+
+Batches: each rig has its own observer state (a row of :attr:`ModelObserver.z`) and its
+own integral and previous reference (a row of the controller's state); all rigs share
+the nominal model, its Kalman gain and the gains. :func:`_smc_step` runs the law and the
+observer rig by rig in compiled code; ``act`` is the case n = 1
+(:mod:`pam_gym.controllers.base`). The observer's correction ``L r`` (4 x 2 times the
+two innovations) is computed as ``fma(L[j, 0], r_x, L[j, 1] r_P)``: one rounding for the
+sum, the same on every CPU.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+from numpy.typing import ArrayLike, NDArray
 
 from pam_gym._index import KAV, MU, PATM, PS, C, R, T
 from pam_gym._index import K as K_SPRING
 from pam_gym._index import M as MASS
-from pam_gym.controllers.base import BaseController, gain
-from pam_gym.controllers.filters import Integrator
+from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.filters import check_batch_size, clip, integrator_peek
 from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
-from pam_gym.observation import Measurement
+from pam_gym.observation import (
+    OBS_A_REF,
+    OBS_J_REF,
+    OBS_P_MEAS,
+    OBS_SCALES,
+    OBS_V_REF,
+    OBS_X_MEAS,
+    OBS_X_REF,
+)
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.references import PAPER_OFFSET_M
 from pam_gym.valve import psi, spool_decay
@@ -113,11 +133,33 @@ G_FLOOR = 1.0
 #: a jump (a step in the reference), m.
 JUMP_M = 1e-4
 
+# Columns of an observer row (ModelObserver.z).
+_ZX, _ZV, _ZP, _ZD, _ZSPOOL, _ZPRIMED = 0, 1, 2, 3, 4, 5
+_Z_COLUMNS = 6
+# Columns of the SMC's own row: int e dt (m s), previous x_ref (m), has a previous (0/1).
+_IE, _XREF_PREV, _HAS_PREV = 0, 1, 2
+_COLUMNS = 3  # then the LAST values
+_INF = math.inf
 
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # noqa: ARG001 - numba's intrinsic signature
+    """a * b + c with one rounding (LLVM's fma: the instruction, or libm's fma)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # noqa: ARG001
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True)
 def third_order_model(
     x: float, v: float, a: float, pressure: float, p: np.ndarray
 ) -> tuple[float, float, float]:
-    """The model x''' = f + g u: (f m/s^3, g_fill, g_vent m/s^3 per V).
+    """The model x\'\'\' = f + g u: (f m/s^3, g_fill, g_vent m/s^3 per V).
 
     :param x: contraction, m. :param v: velocity, m/s. :param a: acceleration, m/s^2.
     :param pressure: absolute chamber pressure, Pa.
@@ -136,22 +178,60 @@ def third_order_model(
     return f, g_fill, g_vent
 
 
-@njit(cache=True)
-def _predict(z: np.ndarray, u_cmd: float, h: float, n_sub: int, spool_half: float,
-             p: np.ndarray) -> None:
-    """Advance the observer state z = [x, v, P, d, u_spool] over one period, in place.
+@njit(cache=True, inline="always")
+def observer_correct(z: np.ndarray, i: int, x_meas: float, pressure: float,
+                     gain_matrix: np.ndarray, p: np.ndarray) -> tuple[float, float, float, float]:
+    """Fuse rig i's reading (m, Pa absolute) into row i of ``z`` -> (x m, v m/s, a m/s^2,
+    d N). An unprimed row starts at rest on the reading with the d that balances eq 4."""
+    if z[i, _ZPRIMED] == 0.0:
+        z[i, _ZX] = x_meas
+        z[i, _ZV] = 0.0
+        z[i, _ZP] = pressure
+        z[i, _ZD] = -p[MASS] * acceleration(x_meas, 0.0, pressure, p)
+        z[i, _ZSPOOL] = 0.0
+        z[i, _ZPRIMED] = 1.0
+    else:
+        r_x = x_meas - z[i, _ZX]
+        r_p = pressure - z[i, _ZP]
+        for j in range(4):
+            z[i, j] = z[i, j] + _fma(gain_matrix[j, 0], r_x, gain_matrix[j, 1] * r_p)
+        z[i, _ZP] = clip(z[i, _ZP], p[PATM], p[PS])
+    x, v, P, d = z[i, _ZX], z[i, _ZV], z[i, _ZP], z[i, _ZD]
+    return x, v, acceleration(x, v, P, p) + d / p[MASS], d
+
+
+@njit(cache=True, inline="always")
+def observer_predict(z: np.ndarray, i: int, u_cmd: float, h: float, n_sub: int,
+                     spool_half: float, p: np.ndarray, scratch: np.ndarray) -> None:
+    """Advance row i of ``z`` over one period with the command ``u_cmd`` (V) held.
 
     The plant's own integrator :func:`pam_gym.dynamics.advance` (RK4 sub-steps, command
     held, spool lag exact, P clamped) on the NOMINAL parameters, with the estimated force
     bias ``d`` (N, held constant) added to the equation of motion: M dv/dt = (eq 4) + d.
+    ``scratch``: a float64 array of 4 (the integrator's state).
     """
-    state = np.array([z[0], z[1], z[2], z[4]])
-    advance(state, u_cmd, h, n_sub, spool_half, p, z[3] / p[MASS])
-    z[0], z[1], z[2], z[4] = state[0], state[1], state[2], state[3]
+    scratch[0], scratch[1], scratch[2], scratch[3] = z[i, _ZX], z[i, _ZV], z[i, _ZP], z[i, _ZSPOOL]
+    advance(scratch, u_cmd, h, n_sub, spool_half, p, z[i, _ZD] / p[MASS])
+    z[i, _ZX], z[i, _ZV], z[i, _ZP], z[i, _ZSPOOL] = scratch[0], scratch[1], scratch[2], scratch[3]
+
+
+@njit(cache=True)
+def _correct_rows(z, x_meas, pressure, gain_matrix, p, out):
+    for i in range(z.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = observer_correct(
+            z, i, x_meas[i], pressure[i], gain_matrix, p)
+
+
+@njit(cache=True)
+def _predict_rows(z, u_cmd, h, n_sub, spool_half, p):
+    scratch = np.empty(4)
+    for i in range(z.shape[0]):
+        observer_predict(z, i, u_cmd[i], h, n_sub, spool_half, p, scratch)
 
 
 class ModelObserver:
-    """State observer on the nominal plant with a force-bias state (a Kalman filter).
+    """State observer on the nominal plant with a force-bias state (a Kalman filter), for
+    ``n`` rigs at once (one row of :attr:`z` each).
 
     State ``z = [x m, v m/s, P Pa, d N]`` plus the spool opening (V, known from the
     commands). ``d`` is an unknown constant force in eq 4 (M dv/dt = ... + d): it absorbs
@@ -160,71 +240,141 @@ class ModelObserver:
     ``d / M`` at rest, which the equivalent control would amplify by about c / M
     (2900 1/s). Each sample: correct ``z += L (y - [x, P])`` with the measured
     contraction and absolute pressure, then, once the command is known, predict one period
-    with :func:`_predict` (the plant's own derivative on the NOMINAL parameters and the
-    nominal spool lag). ``L`` (4 x 2) is the steady-state Kalman gain of the predictor
+    with :func:`observer_predict` (the plant's own derivative on the NOMINAL parameters and
+    the nominal spool lag). ``L`` (4 x 2) is the steady-state Kalman gain of the predictor
     linearised at X_LIN_M (mid-stroke, at rest, valve closed), for random-walk
     process noise ``q_velocity_m_s`` on v, ``q_pressure_pa`` on P and ``q_force_n`` on d
-    per sample, and measurement noise ``position_std_m`` and ``pressure_std_pa``.
+    per sample, and measurement noise ``position_std_m`` and ``pressure_std_pa``; it is
+    the same for every rig.
 
     :param p: packed nominal parameters. :param dt_s: sample time, s.
     :param q_velocity_m_s: m/s. :param q_pressure_pa: Pa. :param q_force_n: N.
     :param position_std_m: m. :param pressure_std_pa: Pa.
     :param valve_bandwidth_hz: nominal spool bandwidth, Hz (``math.inf``: no lag).
+    :param n: number of rigs.
     """
 
     X_LIN_M = PAPER_OFFSET_M  #: linearisation point, m (the paper's offset, mid-stroke)
 
     def __init__(self, p: np.ndarray, dt_s: float, q_velocity_m_s: float,
                  q_pressure_pa: float, q_force_n: float, position_std_m: float,
-                 pressure_std_pa: float, valve_bandwidth_hz: float) -> None:
+                 pressure_std_pa: float, valve_bandwidth_hz: float, n: int = 1) -> None:
         from scipy.linalg import solve_discrete_are  # only needed here
 
         self.p = p
         self.n_sub, self.h = substeps_for(dt_s, p)
         self.spool_half = spool_decay(0.5 * self.h, valve_bandwidth_hz)
         x0 = self.X_LIN_M
-        z0 = np.array([x0, 0.0, equilibrium_pressure(x0, p), 0.0, 0.0])
+        z0 = np.array([x0, 0.0, equilibrium_pressure(x0, p), 0.0, 0.0, 1.0])
         jac = np.zeros((4, 4))
         for i, eps in enumerate((1e-6, 1e-5, 10.0, 1e-2)):
-            zp, zm = z0.copy(), z0.copy()
-            zp[i] += eps
-            zm[i] -= eps
-            _predict(zp, 0.0, self.h, self.n_sub, 0.0, p)
-            _predict(zm, 0.0, self.h, self.n_sub, 0.0, p)
-            jac[:, i] = (zp[:4] - zm[:4]) / (2.0 * eps)
+            pm = np.array([z0, z0])
+            pm[0, i] += eps
+            pm[1, i] -= eps
+            _predict_rows(pm, np.zeros(2), self.h, self.n_sub, 0.0, p)
+            jac[:, i] = (pm[0, :4] - pm[1, :4]) / (2.0 * eps)
         H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
         q = np.diag([1e-18, q_velocity_m_s**2, q_pressure_pa**2, q_force_n**2])
         r = np.diag([position_std_m**2, pressure_std_pa**2])
         cov = solve_discrete_are(jac.T, H.T, q, r)
-        self.gain = cov @ H.T @ np.linalg.inv(H @ cov @ H.T + r)
-        self.z = np.zeros(5)
-        self._primed = False
+        #: the Kalman gain L, 4 x 2 (rows x, v, P, d; columns the x and P innovations)
+        self.gain = np.ascontiguousarray(cov @ H.T @ np.linalg.inv(H @ cov @ H.T + r))
+        self.n = check_batch_size(n)
+        #: per rig: x m, v m/s, P Pa, d N, spool opening V, primed (0/1)
+        self.z = np.zeros((self.n, _Z_COLUMNS))
 
-    def reset(self) -> None:
-        """Forget the past; the next sample starts at rest on the readings, with the d
-        that balances eq 4 there."""
-        self._primed = False
+    def reset(self, n: int | None = None) -> None:
+        """Forget the past (of ``n`` rigs, if given); each rig's next sample starts at
+        rest on its readings, with the d that balances eq 4 there."""
+        if n is not None:
+            self.n = check_batch_size(n)
+        self.z = np.zeros((self.n, _Z_COLUMNS))
 
-    def correct(self, x_meas: float, pressure: float) -> tuple[float, float, float, float]:
-        """Fuse one reading (m, Pa absolute) -> estimates (x m, v m/s, a m/s^2, d N)."""
-        z, p = self.z, self.p
-        if not self._primed:  # at rest: d balances eq 4 with a = v = 0
-            z[:] = (x_meas, 0.0, pressure, -p[MASS] * acceleration(x_meas, 0.0, pressure, p), 0.0)
-            self._primed = True
-        else:
-            z[:4] += self.gain @ np.array([x_meas - z[0], pressure - z[2]])
-            z[2] = min(max(z[2], p[PATM]), p[PS])
-        x, v, P, d = float(z[0]), float(z[1]), float(z[2]), float(z[3])
-        return x, v, acceleration(x, v, P, p) + d / p[MASS], d
+    def correct(self, x_meas: ArrayLike, pressure: ArrayLike
+                ) -> tuple[NDArray[np.float64], ...]:
+        """Fuse one reading per rig (m, Pa absolute; shape (n,)) -> estimates (x m,
+        v m/s, a m/s^2, d N), each of shape (n,)."""
+        x = self._rows(x_meas, "x_meas")
+        pr = self._rows(pressure, "pressure")
+        out = np.empty((self.n, 4))
+        _correct_rows(self.z, x, pr, self.gain, self.p, out)
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
 
     @property
-    def spool(self) -> float:
-        """Estimated spool opening, expressed as the command it realises, V."""
-        return float(self.z[4])
+    def spool(self) -> NDArray[np.float64]:
+        """Estimated spool opening of each rig, expressed as the command it realises, V."""
+        return self.z[:, _ZSPOOL].copy()
 
-    def predict(self, u_v: float) -> None:
-        """Advance the estimate over one period with the command ``u_v`` (V) held."""
-        _predict(self.z, u_v, self.h, self.n_sub, self.spool_half, self.p)
+    def predict(self, u_v: ArrayLike) -> None:
+        """Advance every rig's estimate over one period with its command (V, shape (n,))
+        held."""
+        _predict_rows(self.z, self._rows(u_v, "u_v"), self.h, self.n_sub, self.spool_half,
+                      self.p)
+
+    def _rows(self, values: ArrayLike, what: str) -> NDArray[np.float64]:
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.shape != (self.n,):
+            raise ValueError(f"ModelObserver of n = {self.n} rigs: {what} needs shape "
+                             f"({self.n},), got {arr.shape}")
+        return np.ascontiguousarray(arr)
+
+
+@njit(cache=True)
+def _smc_step(obs: np.ndarray, z: np.ndarray, st: np.ndarray, gain_matrix: np.ndarray,
+              p: np.ndarray, k: np.ndarray, out: np.ndarray) -> int:
+    """One sample of the integral SMC and its observer for every rig (row) of ``obs``;
+    returns the number of rigs whose command was not finite. ``k``: the constants of
+    :meth:`SMC._reset_state`."""
+    dt, lam_3, lam2_3, lam_cube = k[0], k[1], k[2], k[3]
+    k_switch, phi, reinit, spool_d = k[4], k[5], k[6] != 0.0, k[7]
+    h, n_sub, spool_half = k[8], int(k[9]), k[10]
+    u_max, low, high = k[11], k[12], k[13]
+    scratch = np.empty(4)
+    bad = 0
+    for i in range(obs.shape[0]):
+        x_meas = np.float64(obs[i, OBS_X_MEAS]) * OBS_SCALES[OBS_X_MEAS]
+        p_meas = np.float64(obs[i, OBS_P_MEAS]) * OBS_SCALES[OBS_P_MEAS]
+        x_ref = np.float64(obs[i, OBS_X_REF]) * OBS_SCALES[OBS_X_REF]
+        v_ref = np.float64(obs[i, OBS_V_REF]) * OBS_SCALES[OBS_V_REF]
+        a_ref = np.float64(obs[i, OBS_A_REF]) * OBS_SCALES[OBS_A_REF]
+        j_ref = np.float64(obs[i, OBS_J_REF]) * OBS_SCALES[OBS_J_REF]
+        pressure = clip(p_meas + p[PATM], p[PATM], p[PS])  # measured, nominal Patm
+        x, v, a, _ = observer_correct(z, i, x_meas, pressure, gain_matrix, p)
+        e = x - x_ref
+        de = v - v_ref
+        dde = a - a_ref
+        has_prev = st[i, _HAS_PREV] != 0.0
+        jump = has_prev and abs(x_ref - st[i, _XREF_PREV] - v_ref * dt) > JUMP_M
+        # the int e that puts the current state on the surface (s = 0)
+        ie_surface = -(dde + lam_3 * de + lam2_3 * e) / lam_cube
+        if not has_prev or (jump and reinit):
+            st[i, _IE] = ie_surface - e * dt  # Slotine: start on the surface
+        st[i, _XREF_PREV] = x_ref
+        st[i, _HAS_PREV] = 1.0
+        trial = integrator_peek(st[i, _IE], e, dt, -_INF, _INF)
+        s = dde + lam_3 * de + lam2_3 * e + lam_cube * trial
+        f, g_fill, g_vent = third_order_model(x, v, a, pressure, p)
+        nu = j_ref - lam_3 * dde - lam2_3 * de - lam_cube * e
+        nu -= k_switch * clip(s / phi, -1.0, 1.0)
+        demand = nu - f  # sign of demand = sign of u: picks the valve branch
+        g_u = g_fill if demand >= 0.0 else g_vent
+        if G_FLOOR > g_u:
+            g_u = G_FLOOR
+        u_des = demand / g_u  # the opening the law wants over the next period
+        # valve-lag inversion: the command that brings the spool to u_des in one period
+        u_raw = (u_des - spool_d * z[i, _ZSPOOL]) / (1.0 - spool_d)
+        if abs(u_raw) > u_max:  # anti-windup: move the surface through the state
+            st[i, _IE] = ie_surface
+        else:
+            st[i, _IE] = integrator_peek(st[i, _IE], e, dt, -_INF, _INF)
+        ie = st[i, _IE]
+        u = clip(u_raw, -u_max, u_max)
+        observer_predict(z, i, u, h, n_sub, spool_half, p, scratch)
+        L = _COLUMNS
+        st[i, L], st[i, L + 1], st[i, L + 2], st[i, L + 3], st[i, L + 4] = e, de, dde, ie, s
+        st[i, L + 5], st[i, L + 6], st[i, L + 7], st[i, L + 8] = f, g_u, u_des, u
+        bad += store_action(out, i, u, u_max, low, high)
+    return bad
 
 
 @dataclass(frozen=True)
@@ -259,7 +409,9 @@ class SMCGains:
 
 
 class SMC(BaseController):
-    """Integral sliding-mode controller with model-based equivalent control.
+    """Integral sliding-mode controller with model-based equivalent control, for one rig
+    or a batch (:class:`pam_gym.controllers.base.BatchController`; every rig believes in
+    the same nominal model).
 
     :param nominal_params: the model the controller believes in: a ``PAMParams``, a
         preset name or a dict of overrides on ``reconstructed`` (default: reconstructed).
@@ -269,6 +421,9 @@ class SMC(BaseController):
 
     name = "smc"
     Gains = SMCGains
+    COLUMNS = _COLUMNS
+    #: e m, de m/s, dde m/s^2, int e m s, s m/s^2, f m/s^3, g m/s^3 per V, u_des V, u V
+    LAST = ("e", "de", "dde", "ie", "s", "f", "g", "u_des", "u")
 
     def __init__(
         self, nominal_params: PAMParams | str | Mapping[str, float] | None = None,
@@ -277,49 +432,34 @@ class SMC(BaseController):
         super().__init__(**overrides)
         self.nominal_params = resolve_params(nominal_params)
         self._p = self.nominal_params.as_array()
-        self.last: dict[str, float] = {}
+        self._obs: ModelObserver | None = None
+        self._obs_dt = math.nan
+        self._k = np.zeros(14)
+
+    @property
+    def observer(self) -> ModelObserver | None:
+        """The observer of the last reset (its ``z`` holds every rig's estimate)."""
+        return self._obs
 
     def _reset_state(self) -> None:
-        g = self.gains
-        self._obs = ModelObserver(
-            self._p, self.dt_s, g.observer_q_velocity_m_s, g.observer_q_pressure_pa,
-            g.observer_q_force_n, g.observer_position_std_m, g.observer_pressure_std_pa,
-            g.valve_bandwidth_hz,
-        )
-        self._ie = Integrator(self.dt_s)
-        self._spool_d = spool_decay(self.dt_s, g.valve_bandwidth_hz)
-        self._x_ref_prev: float | None = None
-        self.last = {}
+        g, dt, lam = self.gains, self.dt_s, self.gains.lam
+        if self._obs is None or self._obs_dt != dt:  # the Kalman gain depends on dt only
+            self._obs = ModelObserver(
+                self._p, dt, g.observer_q_velocity_m_s, g.observer_q_pressure_pa,
+                g.observer_q_force_n, g.observer_position_std_m, g.observer_pressure_std_pa,
+                g.valve_bandwidth_hz, n=self.n,
+            )
+            self._obs_dt = dt
+        else:
+            self._obs.reset(self.n)
+        obs = self._obs
+        self._k = np.array([
+            dt, 3.0 * lam, 3.0 * lam**2, lam**3,
+            g.k_switch, g.phi, float(g.reinit_on_jump), spool_decay(dt, g.valve_bandwidth_hz),
+            obs.h, float(obs.n_sub), obs.spool_half,
+            self.u_max_v, self._low, self._high,
+        ])
 
-    def _control(self, m: Measurement) -> float:
-        g, p, lam = self.gains, self._p, self.gains.lam
-        pressure = min(max(m.p_meas + p[PATM], p[PATM]), p[PS])  # measured, nominal Patm
-        x, v, a, _ = self._obs.correct(m.x_meas, pressure)
-        e = x - m.x_ref
-        de = v - m.v_ref
-        dde = a - m.a_ref
-        jump = self._x_ref_prev is not None and abs(
-            m.x_ref - self._x_ref_prev - m.v_ref * self.dt_s
-        ) > JUMP_M
-        # the int e that puts the current state on the surface (s = 0)
-        ie_surface = -(dde + 3.0 * lam * de + 3.0 * lam**2 * e) / lam**3
-        if self._x_ref_prev is None or (jump and g.reinit_on_jump):
-            self._ie.reset(ie_surface - e * self.dt_s)  # Slotine: start on the surface
-        self._x_ref_prev = m.x_ref
-        s = dde + 3.0 * lam * de + 3.0 * lam**2 * e + lam**3 * self._ie.peek(e)
-        f, g_fill, g_vent = third_order_model(x, v, a, pressure, p)
-        nu = m.j_ref - 3.0 * lam * dde - 3.0 * lam**2 * de - lam**3 * e
-        nu -= g.k_switch * min(max(s / g.phi, -1.0), 1.0)
-        demand = nu - f  # sign of demand = sign of u: picks the valve branch
-        g_u = max(g_fill if demand >= 0.0 else g_vent, G_FLOOR)
-        u_des = demand / g_u  # the opening the law wants over the next period
-        # valve-lag inversion: the command that brings the spool to u_des in one period
-        u_raw = (u_des - self._spool_d * self._obs.spool) / (1.0 - self._spool_d)
-        if abs(u_raw) > self.u_max_v:  # anti-windup: move the surface through the state
-            self._ie.reset(ie_surface)
-        ie = self._ie.step(e, hold=abs(u_raw) > self.u_max_v)
-        u = self.clip_volts(u_raw)
-        self._obs.predict(u)
-        self.last = {"e": e, "de": de, "dde": dde, "ie": ie, "s": s, "f": f, "g": g_u,
-                     "u_des": u_des, "u": u}
-        return u
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        o = self._obs
+        return _smc_step(obs, o.z, self._st, o.gain, self._p, self._k, out)

@@ -166,7 +166,7 @@ def test_lowpass_step_response_matches_closed_form() -> None:
     lpf.reset(0.0)
     omega = math.tan(math.pi * 100.0 * DT)
     c0, c1 = omega / (1 + omega), (1 - omega) / (1 + omega)
-    got = [lpf(1.0) for _ in range(30)]
+    got = [lpf(np.ones(1))[0] for _ in range(30)]
     expected = [1.0 - (1.0 - c0) * c1**k for k in range(30)]
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
 
@@ -181,25 +181,59 @@ def test_lowpass_gain_is_minus_3_db_at_the_cutoff_and_1_at_dc() -> None:
 
 def test_lowpass_starts_at_rest_on_its_first_input_and_refuses_cutoff_above_nyquist() -> None:
     lpf = LowPass(100.0, DT)
-    assert lpf(0.015) == 0.015 and lpf(0.015) == pytest.approx(0.015)
+    assert lpf(np.array([0.015]))[0] == 0.015
+    assert lpf(np.array([0.015]))[0] == pytest.approx(0.015)
     with pytest.raises(ValueError, match="Nyquist"):
         LowPass(600.0, DT)
 
 
 def test_backward_difference_of_a_ramp_is_its_slope() -> None:
     diff = BackwardDifference(DT)
-    got = [diff(0.3 * k * DT) for k in range(5)]
+    got = [diff(np.array([0.3 * k * DT]))[0] for k in range(5)]
     assert got[0] == 0.0
     np.testing.assert_allclose(got[1:], 0.3, rtol=1e-9)
 
 
 def test_integrator_integrates_clamps_and_holds() -> None:
     integ = Integrator(DT, lo=-1.0, hi=0.005)
-    got = [integ.step(2.0) for _ in range(5)]
+    got = [integ.step(np.array([2.0]))[0] for _ in range(5)]
     np.testing.assert_allclose(got, [0.002, 0.004, 0.005, 0.005, 0.005])
-    assert integ.step(-1.0, hold=True) == 0.005
-    assert integ.peek(-1.0) == pytest.approx(0.004)
-    assert integ.step(0.0, hold=True) == 0.005  # peek took no step
+    assert integ.step(np.array([-1.0]), hold=True)[0] == 0.005
+    assert integ.peek(np.array([-1.0]))[0] == pytest.approx(0.004)
+    assert integ.step(np.array([0.0]), hold=True)[0] == 0.005  # peek took no step
+
+
+def test_each_signal_of_an_array_filter_is_the_filter_run_alone() -> None:
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal((50, 4))
+    hold = rng.random((50, 4)) < 0.3
+    batch = (LowPass(100.0, DT, n=4), BackwardDifference(DT, n=4), Integrator(DT, n=4))
+    batch[0].reset(np.array([0.0, 1.0, -1.0, 0.5]))
+    got = np.array([[batch[0](r), batch[1](r), batch[2].step(r, hold=h)]
+                    for r, h in zip(u, hold, strict=True)])
+    for i, initial in enumerate([0.0, 1.0, -1.0, 0.5]):
+        alone = (LowPass(100.0, DT), BackwardDifference(DT), Integrator(DT))
+        alone[0].reset(initial)
+        want = np.array([[alone[0](r[i:i + 1])[0], alone[1](r[i:i + 1])[0],
+                          alone[2].step(r[i:i + 1], hold=h[i:i + 1])[0]]
+                         for r, h in zip(u, hold, strict=True)])
+        np.testing.assert_array_equal(got[:, :, i], want)
+
+
+def test_array_filters_refuse_inputs_of_the_wrong_shape_or_type() -> None:
+    lpf = LowPass(100.0, DT, n=3)
+    with pytest.raises(ValueError, match=r"n = 3 signals.*shape \(3,\).*got shape \(2,\)"):
+        lpf(np.zeros(2))
+    with pytest.raises(ValueError, match=r"got shape \(\)"):
+        LowPass(100.0, DT)(0.5)
+    with pytest.raises(TypeError, match="real numbers"):
+        lpf(np.array(["a", "b", "c"]))
+    with pytest.raises(TypeError, match="hold must be True/False"):
+        Integrator(DT, n=3).step(np.zeros(3), hold=np.zeros(3))
+    with pytest.raises(ValueError, match=">= 1"):
+        BackwardDifference(DT, n=0)
+    with pytest.raises(TypeError, match="integer"):
+        Integrator(DT, n=2.0)
 
 
 # --- PISMC by hand -------------------------------------------------------------------
@@ -241,9 +275,9 @@ def test_pismc_surface_and_law_match_a_hand_computation(name: str, l2: float) ->
     expected = _pismc_by_hand(SEQ3, l2)
     for obs, (s, u_smc, u) in zip(SEQ3, expected, strict=True):
         a = ctrl.act(obs)
-        assert ctrl.last["s"] == pytest.approx(s, rel=1e-9)
-        assert ctrl.last["u_smc"] == pytest.approx(u_smc, rel=1e-9)
-        assert ctrl.last["u"] == pytest.approx(u, rel=1e-9)
+        assert ctrl.last["s"][0] == pytest.approx(s, rel=1e-9)
+        assert ctrl.last["u_smc"][0] == pytest.approx(u_smc, rel=1e-9)
+        assert ctrl.last["u"][0] == pytest.approx(u, rel=1e-9)
         assert a[0] == pytest.approx(np.float32(u / 2.5))
     assert abs(expected[-1][2]) < 2.5  # the hand case is unsaturated
 
@@ -253,7 +287,7 @@ def test_pismc_anti_windup_holds_the_pi_integral_while_saturated() -> None:
     for _ in range(50):  # 10 mm below the reference: u_smc ~ +1e4 m/s^3, u clips at 2.5 V
         a = ctrl.act(_obs(10e-3, 50e3, 20e-3))
         assert a[0] == 1.0
-    assert ctrl._pi.step(0.0, hold=True) == 0.0  # the PI integral never moved
+        assert ctrl.last["integral"][0] == 0.0  # the PI integral never moved
 
 
 def test_unsquared_ablation_differs_from_pismc() -> None:
@@ -298,9 +332,9 @@ def test_smc_observer_error_dynamics_are_stable_and_start_at_rest() -> None:
     obs = ModelObserver(p, DT, 1e-4, 5.0, 0.05, 4.5e-6, 300.0, 109.0)
     x = PAPER_OFFSET_M
     pressure = equilibrium_pressure(x, p)
-    xe, ve, ae, d = obs.correct(x, pressure)
-    assert (xe, ve) == (x, 0.0) and ae == pytest.approx(0.0, abs=1e-9)
-    assert d == pytest.approx(0.0, abs=1e-9)
+    xe, ve, ae, d = obs.correct(np.array([x]), np.array([pressure]))
+    assert (xe[0], ve[0]) == (x, 0.0) and ae[0] == pytest.approx(0.0, abs=1e-9)
+    assert d[0] == pytest.approx(0.0, abs=1e-9)
     assert obs.gain.shape == (4, 2) and np.all(np.isfinite(obs.gain))
 
 
@@ -402,6 +436,130 @@ def test_controller_tracks_a_step_to_20_mm_on_the_ideal_plant(name: str, ideal_s
             break
     assert not terminated
     assert max(late) < 0.5e-3
+
+
+# --- batches: n rigs at once ----------------------------------------------------------
+def _closed_loop_alone(name: str, seeds, steps: int = 400):
+    """Each seed's rig alone through reset/act in closed loop on the lab rig (step and
+    1 Hz sine references alternate): (observations (steps, K, 9), actions (steps, K, 1))."""
+    from pam_gym.registration import register_envs
+
+    register_envs()
+    obs_all, act_all = [], []
+    for j, seed in enumerate(seeds):
+        env = gym.make("PAM-Track-v0", reference="step" if j % 2 else "sine_1hz",
+                       disable_env_checker=True)
+        ctrl = _reset(controllers.make(name))
+        obs, _ = env.reset(seed=seed)
+        rows, acts = [], []
+        for _ in range(steps):
+            a = ctrl.act(obs)
+            rows.append(obs)
+            acts.append(a)
+            obs, *_ = env.step(a)
+        env.close()
+        obs_all.append(rows)
+        act_all.append(acts)
+    return np.array(obs_all).transpose(1, 0, 2), np.array(act_all).transpose(1, 0, 2)
+
+
+def _reset_batch(ctrl, n, dt_s=DT):
+    ctrl.reset_batch(n, dt_s=dt_s, observation_space=OBS_SPACE, action_space=ACT_SPACE)
+    return ctrl
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_a_batch_gives_each_rig_bit_for_bit_the_actions_it_gets_alone(name: str) -> None:
+    obs, alone = _closed_loop_alone(name, seeds=[0, 1, 2, 3, 4])
+    ctrl = _reset_batch(controllers.make(name), obs.shape[1])
+    batch = np.array([ctrl.act_batch(o) for o in obs])
+    assert batch.dtype == np.float32 and batch.shape == alone.shape
+    np.testing.assert_array_equal(batch, alone)
+    # the same batch in float64 (the float32 values, exactly) acts the same
+    ctrl = _reset_batch(controllers.make(name), obs.shape[1])
+    np.testing.assert_array_equal(np.array([ctrl.act_batch(o.astype(np.float64))
+                                            for o in obs]), alone)
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_act_is_act_batch_on_one_row(name: str) -> None:
+    one, rows = _reset(controllers.make(name)), _reset_batch(controllers.make(name), 1)
+    for o in _sequence():
+        np.testing.assert_array_equal(one.act(o), rows.act_batch(o[None])[0])
+    assert one.act(o).shape == (1,) and one.last.keys() == rows.last.keys()
+    assert all(v.shape == (1,) for v in one.last.values())
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_built_in_controllers_follow_both_protocols(name: str) -> None:
+    from pam_gym.controllers.base import BatchController, is_batched
+
+    ctrl = controllers.make(name)
+    assert isinstance(ctrl, controllers.Controller) and isinstance(ctrl, BatchController)
+    assert is_batched(ctrl)
+
+
+def test_a_scalar_only_third_party_controller_is_a_controller_but_not_batched() -> None:
+    from pam_gym.controllers.base import BatchController, is_batched
+
+    ctrl = _Constant(1.0)
+    assert isinstance(ctrl, controllers.Controller)
+    assert not isinstance(ctrl, BatchController) and not is_batched(ctrl)
+    assert _reset(ctrl).act(np.zeros(OBS_SIZE, np.float32))[0] == pytest.approx(0.4)
+
+
+def test_act_batch_refuses_a_batch_of_another_size_shape_or_dtype() -> None:
+    ctrl = _reset_batch(controllers.make("pismc"), 3)
+    with pytest.raises(ValueError, match=r"4 rows but reset_batch was given n = 3"):
+        ctrl.act_batch(np.zeros((4, OBS_SIZE), np.float32))
+    with pytest.raises(ValueError, match=r"shape \(n, 9\).*got shape \(3, 8\)"):
+        ctrl.act_batch(np.zeros((3, 8), np.float32))
+    with pytest.raises(ValueError, match=r"shape \(n, 9\).*got shape \(9,\)"):
+        ctrl.act_batch(np.zeros(OBS_SIZE, np.float32))
+    with pytest.raises(TypeError, match="float32.*got dtype int64"):
+        ctrl.act_batch(np.zeros((3, OBS_SIZE), np.int64))
+    with pytest.raises(RuntimeError, match="n = 3 rigs: use act_batch"):
+        ctrl.act(np.zeros(OBS_SIZE, np.float32))
+    with pytest.raises(TypeError, match="float32.*got dtype bool"):
+        _reset(controllers.make("pid")).act(np.zeros(OBS_SIZE, bool))
+    with pytest.raises(RuntimeError, match="reset_batch"):
+        controllers.make("smc").act_batch(np.zeros((1, OBS_SIZE), np.float32))
+
+
+@pytest.mark.parametrize("n", [0, -2, 2.0, True, "4"])
+def test_reset_batch_refuses_a_count_that_is_not_a_positive_integer(n) -> None:
+    error = ValueError if isinstance(n, int) and not isinstance(n, bool) else TypeError
+    with pytest.raises(error, match=f"n = {n!r}" if error is TypeError else "must be >= 1"):
+        _reset_batch(controllers.make("pid"), n)
+
+
+def test_reset_batch_refuses_a_vector_env_batched_space() -> None:
+    batched = gym.spaces.Box(-1.0, 1.0, (4, 1), np.float32)
+    with pytest.raises(ValueError, match="single_action_space"):
+        controllers.make("pid").reset_batch(4, dt_s=DT, observation_space=OBS_SPACE,
+                                            action_space=batched)
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_a_non_finite_rig_fails_alone_and_the_others_keep_their_actions(name: str) -> None:
+    from pam_gym.controllers.base import NonFiniteCommandError
+
+    seq = _sequence()
+    clean = _reset_batch(controllers.make(name), 3)
+    broken = _reset_batch(controllers.make(name), 3)
+    for k, o in enumerate(seq):
+        rows = np.stack([o, o, o])
+        want = clean.act_batch(rows)
+        if k < 5:
+            np.testing.assert_array_equal(broken.act_batch(rows), want)
+            continue
+        rows[1, 0] = np.nan  # rig 1's position reading is lost from sample 5 on
+        with pytest.raises(NonFiniteCommandError, match=r"rig 1; 1 of 3 rigs") as err:
+            broken.act_batch(rows)
+        assert isinstance(err.value, FloatingPointError)
+        np.testing.assert_array_equal(err.value.rigs, [1])
+        assert np.isnan(err.value.actions[1, 0])
+        np.testing.assert_array_equal(err.value.actions[[0, 2]], want[[0, 2]])
 
 
 def test_import_controllers_does_not_import_torch() -> None:
