@@ -32,8 +32,8 @@ opening of an HTTP/2 connection (Ray's GCS and Ray Client both speak gRPC, which
 HTTP/2), each within :data:`RAY_CONNECT_TIMEOUT_S`. ``ray.init`` itself retries an
 address that does not answer for many minutes, so an unreachable or mistyped address
 (nothing listening, a firewall that drops the packets, another kind of server) is a
-``ValueError`` within seconds instead. Other forms (``auto``) are Ray's to resolve, and
-any failure of ``ray.init`` is a ``ValueError`` too.
+``ValueError`` within seconds instead. Other forms (``auto``, another ``scheme://``) are
+Ray's to resolve, and any failure of ``ray.init`` is a ``ValueError`` too.
 
 Work is kept at two items per worker in flight, so results stream back as they finish
 and an interrupted run has little queued work to cancel. A function registered at run
@@ -165,24 +165,36 @@ def _exit_with_parent(parent: int) -> None:
 
 
 @contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread while it starts workers: a child inherits the blocked
-    mask, so a Ctrl-C while it imports (before :func:`_worker_init`) stays pending
-    instead of raising a KeyboardInterrupt traceback in it. The parent still sees the
-    Ctrl-C (at the latest when the mask is restored)."""
-    if not hasattr(signal, "pthread_sigmask"):  # not POSIX: nothing to inherit
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+def _starting_workers() -> Iterator[None]:
+    """Hold a Ctrl-C back while this thread may start a worker process.
+
+    In this process it is deferred to the end of the block: a Ctrl-C in the middle of
+    handing a spawned child its start-up data leaves the child to die with an
+    ``EOFError`` traceback. In the child it is blocked (the mask is inherited) until
+    :func:`_worker_init` ignores it, so it cannot raise while the child imports.
+    """
+    caught: list[int] = []
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    mask = (signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            if hasattr(signal, "pthread_sigmask") else None)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+            if caught and callable(old):  # Python's default raises KeyboardInterrupt
+                old(signal.SIGINT, None)
+            elif caught and old == signal.SIG_DFL:
+                os.kill(os.getpid(), signal.SIGINT)
 
 
 def _worker_init() -> None:
     # Ctrl-C goes to the whole process group: let the parent alone decide what stops.
-    # Ignoring discards a Ctrl-C pending since the start (_sigint_blocked); then unblock.
+    # Ignoring discards a Ctrl-C pending since the start (_starting_workers); unblock.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
@@ -228,7 +240,7 @@ class ProcessExecutor(Executor):
                 except StopIteration:
                     return
                 try:
-                    with _sigint_blocked():  # submit may start a worker process
+                    with _starting_workers():  # submit may start a worker process
                         running[pool.submit(fn, item)] = i
                 except BrokenProcessPool as err:  # no later item is taken: a rerun does them
                     broken.append((i, LostCase(f"BrokenProcessPool: {err}")))
@@ -352,7 +364,7 @@ class RayExecutor(Executor):
 
 def probe_ray_address(address: str, timeout_s: float | None = None) -> None:
     """Check that a Ray ``HOST:PORT`` or ``ray://HOST:PORT`` address answers (module docs);
-    other forms (``auto``) pass unchecked.
+    other forms (``auto``, another scheme) pass unchecked.
 
     :param timeout_s: for the connection, and again for the answer (default
         :data:`RAY_CONNECT_TIMEOUT_S`)
@@ -365,9 +377,7 @@ def probe_ray_address(address: str, timeout_s: float | None = None) -> None:
     if not sep:
         scheme, rest = "", text
     elif scheme != "ray":
-        raise ValueError(f"--address {address}: unknown scheme {scheme + '://'!r}; pass "
-                         "HOST:PORT (a cluster's GCS, e.g. 10.0.0.5:6379), "
-                         "ray://HOST:PORT (Ray Client) or auto")
+        return  # another client protocol (a Ray plugin's): Ray's to resolve
     host, colon, port_text = rest.rpartition(":")
     if not colon or not port_text.isdigit():
         if scheme:

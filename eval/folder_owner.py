@@ -139,7 +139,7 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
             raise ValueError(f"{where} holds {KINDS[theirs]}; {KINDS[kind]} writes into a "
                              "folder of its own: pass another --out")
         try:
-            if theirs is None:
+            if not (folder / MARKER_FILE).exists():
                 _write_json(folder / MARKER_FILE, {"kind": kind, "written_by": "pam-eval"})
             _write_json(folder / OWNER_FILE, {
                 "pid": os.getpid(), "host": socket.gethostname(),

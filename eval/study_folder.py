@@ -145,10 +145,13 @@ def _open(study: Study, out: Path, warn: Callable[[str], None]
         if skipped:
             shown = "; ".join(skipped[:5]) + (f"; and {len(skipped) - 5} more"
                                               if len(skipped) > 5 else "")
-            warn(f"{cases}: skipped {len(skipped)} line{'s' if len(skipped) > 1 else ''} "
-                 f"that {'are' if len(skipped) > 1 else 'is'} not a case ({shown}); "
-                 "their cases are computed again (the lines stay in the file: delete them "
-                 "to silence this)")
+            many = len(skipped) > 1
+            what = "lines that are not cases" if many else "line that is not a case"
+            warn(f"{cases}: skipped {len(skipped)} {what} ({shown}); "
+                 + ("any cases they held are computed again (the lines stay in the file; "
+                    "delete them to silence this)" if many else "any case it held is "
+                    "computed again (the line stays in the file; delete it to silence "
+                    "this)"))
     return done
 
 
