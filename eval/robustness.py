@@ -156,8 +156,10 @@ def run_study(
     :param on_case: called with each finished row, in completion order
     :param on_warning: called with a one-line warning (the code changed since the study
         began; lines of ``cases.jsonl`` that are not cases); default ``warnings.warn``
-    :param on_info: called with a one-line note before computing (``recomputing 2 failed
-        cases ...``); default: none
+    :param on_info: called with one-line notes before computing, once the folder is
+        checked: what runs where (``Monte Carlo, 50 sampled plants + nominal; ...: 153
+        cases into study/ (local, 2 worker processes (spawn))``), and ``recomputing 2
+        failed cases ...``; default: none
     :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study,
         an evaluation, or being written by another process
     """
@@ -195,6 +197,8 @@ def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool
         n_todo = min(n_todo, max_cases)
     result = StudyResult(study, pd.DataFrame(columns=list(CASE_COLUMNS)), out, study.n_cases,
                          n_reused=len(rows), n_retried=len(failed), executor=ex.describe())
+    if on_info is not None:
+        on_info(f"{study.describe()}: {study.n_cases} cases into {out}/ ({ex.describe()})")
     if failed and on_info is not None:
         on_info(f"recomputing {len(failed)} failed case{'s' if len(failed) > 1 else ''} "
                 f"(status error, e.g. {failed[0]['controller']} on "

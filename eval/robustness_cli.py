@@ -231,8 +231,6 @@ def _run_owned(args: argparse.Namespace, plan: StudyPlan, command: str | None,
     from pam_gym.eval.robustness_report import results_table, write_outputs
 
     study, executor = plan.study, plan.executor
-    print(f"{study.describe()}: {study.n_cases} cases into {args.out}/ "
-          f"({executor.describe()})", flush=True)
     with executor:
         try:
             result = run_study(
