@@ -15,7 +15,9 @@ once mix their files, so a command holds :func:`own_folder` while it writes its
 - **a marker**, :data:`MARKER_FILE`: what the folder holds (``{"kind": "study"}`` or
   ``"evaluation"``). An evaluation refuses a study's folder and a study an evaluation's.
   A folder written before the marker existed is told by its files (``study.json``: a
-  study; ``results.csv``: an evaluation) and gets its marker.
+  study; ``results.csv``: an evaluation) and gets its marker. A pam-train run's folder
+  (its ``pam-train-run.json`` or ``model_card.json``; a shipped policy's folder too) is
+  refused by both: it belongs to pam-train.
 
 Within one process the ownership is reentrant: ``pam-eval`` holds it from the first file
 to the report, and :func:`pam_gym.eval.robustness.run_study`, which takes it too when
@@ -48,11 +50,17 @@ MARKER_FILE = ".pam-gym-folder.json"
 KINDS: dict[str, str] = {
     "evaluation": "an evaluation (pam-eval without --robustness or --sweep)",
     "study": "a robustness study (pam-eval --robustness or --sweep)",
+    "training": "a pam-train run (or a shipped policy)",
 }
 """The kinds of folder, and how a message names them."""
 
-#: The files that tell a folder written before the marker existed.
-_LEGACY = (("study.json", "study"), ("results.csv", "evaluation"))
+#: The kinds :func:`own_folder` writes (a training folder is pam-train's).
+_OWNABLE = ("evaluation", "study")
+
+#: The files that tell a folder without a marker (written before it existed, or by
+#: pam-train), in the order they are looked for.
+_LEGACY = (("study.json", "study"), ("results.csv", "evaluation"),
+           ("pam-train-run.json", "training"), ("model_card.json", "training"))
 
 
 class FolderBusyError(ValueError):
@@ -92,7 +100,7 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
     """Hold ``folder`` (created) as its one writer, as ``kind`` (module docs).
 
     :param folder: the ``--out`` folder
-    :param kind: a key of :data:`KINDS`
+    :param kind: ``"evaluation"`` or ``"study"``
     :param command: what the owner file names as the holder's command (default: this
         process's command line)
     :raises FolderBusyError: another process holds it (the message names it)
@@ -100,8 +108,8 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
     """
     import filelock
 
-    if kind not in KINDS:
-        raise ValueError(f"kind {kind!r} must be one of {', '.join(KINDS)}")
+    if kind not in _OWNABLE:
+        raise ValueError(f"kind {kind!r} must be one of {', '.join(_OWNABLE)}")
     folder = Path(folder)
     where = f"--out {str(folder)!r}"
     try:
@@ -124,6 +132,7 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
                 mine[2] -= 1
         return
 
+    _check_kind(folder, kind, where)  # before the lock file is made: refused, untouched
     lock = filelock.FileLock(folder / LOCK_FILE, timeout=0)
     try:
         lock.acquire()
@@ -134,10 +143,7 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
         raise ValueError(f"cannot write to {where}: {err.strerror or err}") from None
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     try:
-        theirs = folder_kind(folder)
-        if theirs is not None and theirs != kind:
-            raise ValueError(f"{where} holds {KINDS[theirs]}; {KINDS[kind]} writes into a "
-                             "folder of its own: pass another --out")
+        _check_kind(folder, kind, where)  # again: another writer may have just finished
         try:
             if not (folder / MARKER_FILE).exists():
                 _write_json(folder / MARKER_FILE, {"kind": kind, "written_by": "pam-eval"})
@@ -166,6 +172,13 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
             pass  # gone or not ours: nothing to tidy
         finally:
             lock.release()
+
+
+def _check_kind(folder: Path, kind: str, where: str) -> None:
+    theirs = folder_kind(folder)
+    if theirs is not None and theirs != kind:
+        raise ValueError(f"{where} holds {KINDS[theirs]}; {KINDS[kind]} writes into a "
+                         "folder of its own: pass another --out")
 
 
 def _holder(folder: Path) -> str:

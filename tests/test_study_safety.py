@@ -506,6 +506,16 @@ def test_a_folder_from_before_the_marker_is_told_by_its_files(tmp_path) -> None:
     assert json.loads((tmp_path / MARKER_FILE).read_text())["kind"] == "study"
 
 
+@pytest.mark.parametrize("kind", ["study", "evaluation"])
+@pytest.mark.parametrize("marker", ["pam-train-run.json", "model_card.json"])
+def test_a_pam_train_folder_is_refused_and_left_untouched(tmp_path, kind, marker) -> None:
+    (tmp_path / marker).write_text("{}")
+    with pytest.raises(ValueError, match="holds a pam-train run .* pass another --out"):
+        with own_folder(tmp_path, kind):
+            pass
+    assert [p.name for p in tmp_path.iterdir()] == [marker]  # no lock file left behind
+
+
 # --- kills: the study resumes to the same numbers -----------------------------------------
 _STUDY = """
 import sys
