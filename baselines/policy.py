@@ -20,7 +20,16 @@ u_prev          the policy's own previous action (0 at j = 0)
 
 so the policy sees its training distribution. At ideal fidelity the rebuilt observations
 equal those of a ``policy_hz`` env to float32 precision (``tests/test_baselines.py``).
-The controller reads nothing but the observation passed to :meth:`act`.
+The controller reads nothing but the observations passed to :meth:`act` or
+:meth:`act_batch`.
+
+Batches (:class:`pam_gym.controllers.base.BatchController`): n rigs reset together
+decide at the same calls; their observations are rebuilt and normalised as one (n, 9)
+array and the policy runs once on the batch, through the compiled actor of
+:mod:`pam_gym.baselines.actor` rather than ``model.predict``: torch's batched products
+do not give a row the result it gets alone, the compiled actor does, so rig i of a batch
+gets bit for bit the actions it gets through :meth:`act` (the case n = 1). The compiled
+actor agrees with ``model.predict`` to float32 rounding (``tests/test_baselines.py``).
 
 A model is found from ``model_path`` by :func:`pam_gym.baselines.files.find_policy_files`:
 a pam-train run folder or one of its zips (final, best, periodic or interrupted
@@ -43,8 +52,16 @@ import gymnasium as gym
 import numpy as np
 
 from pam_gym.baselines import POLICIES_DIR
+from pam_gym.baselines.actor import compile_actor
 from pam_gym.baselines.config import ALGOS
 from pam_gym.baselines.files import find_policy_files
+from pam_gym.controllers.base import (
+    NonFiniteCommandError,
+    check_observation,
+    check_observation_batch,
+    check_spaces,
+)
+from pam_gym.controllers.filters import check_batch_size
 from pam_gym.extras import require_extra
 from pam_gym.observation import (
     OBS_BOUNDS,
@@ -52,7 +69,7 @@ from pam_gym.observation import (
     OBS_SIZE,
     OBS_U_PREV,
     OBS_V_MEAS,
-    decode,
+    OBS_X_MEAS,
 )
 
 __all__ = [
@@ -64,7 +81,16 @@ __all__ = [
 
 
 class PolicyController:
-    """A trained SB3 policy following :class:`pam_gym.controllers.base.Controller`.
+    """A trained SB3 policy following :class:`pam_gym.controllers.base.Controller` and
+    :class:`pam_gym.controllers.base.BatchController`.
+
+    For n rigs (:meth:`reset_batch`, :meth:`act_batch`) every rig decides at the same
+    calls (all rigs are reset together), the observations of the rigs deciding are
+    rebuilt and normalised as one (n, 9) array, and the policy runs once on the batch
+    through its compiled actor (:mod:`pam_gym.baselines.actor`), whose rows do not depend
+    on each other: rig i gets, bit for bit, the actions it gets alone. :meth:`reset` and
+    :meth:`act` are the case n = 1. A policy whose architecture the actor module does not
+    compile (or ``deterministic=False``) runs ``model.predict`` one row at a time.
 
     :param algo: ``ppo``, ``sac`` or ``td3``.
     :param model_path: a run folder (pam-train, rl-zoo3, shipped) or a model ``.zip``
@@ -100,88 +126,128 @@ class PolicyController:
         self.policy_hz = self.files.policy_hz
         self.deterministic = bool(deterministic)
         self.model = _load_model(algo, self.files.model)
+        #: the compiled deterministic actor, or None (then ``model.predict`` row by row)
+        self.actor = compile_actor(self.model) if self.deterministic else None
         self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize)
+        self._std = (None if self.obs_rms is None
+                     else np.sqrt(self.obs_rms.var + self._eps))
         self.dt_s: float | None = None
         self.decimation = 1
         self.u_max_v = 2.5
-        #: the last observation given to the policy (before normalisation), float32 (9,)
-        self.policy_obs = np.zeros(OBS_SIZE, np.float32)
+        #: number of rigs of the last reset_batch (1 after reset)
+        self.n = 0
+        #: the last observation of each rig given to the policy (before normalisation),
+        #: float32 (n, 9)
+        self.policy_obs = np.zeros((0, OBS_SIZE), np.float32)
         self.decisions = 0
         self._k = 0
-        self._x_last = 0.0
-        self._action = np.zeros(1, np.float32)
+        self._x_last = np.zeros(0)
+        self._action = np.zeros((0, 1), np.float32)
 
-    # --- the protocol -----------------------------------------------------------------
-    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
-              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
-        """Clear the state before an episode; see :class:`pam_gym.controllers.base.Controller`.
+    # --- the protocols ------------------------------------------------------------------
+    def reset_batch(self, n: int, *, dt_s: float, observation_space: gym.spaces.Box,
+                    action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
+        """Clear the state of ``n`` rigs before their episodes; see
+        :class:`pam_gym.controllers.base.BatchController`.
 
-        :raises ValueError: spaces of the wrong shape, or a loop period that is not an
-            integer fraction of the policy's period.
+        :raises TypeError: ``n`` not an integer.
+        :raises ValueError: ``n < 1``, spaces of the wrong shape, or a loop period that
+            is not an integer fraction of the policy's period.
         """
+        n = check_batch_size(n)
         dt_s = float(dt_s)
         if not math.isfinite(dt_s) or dt_s <= 0.0:
             raise ValueError(f"{self.name}: dt_s = {dt_s!r} must be a positive period, s")
-        if not isinstance(observation_space, gym.spaces.Box) or observation_space.shape != (
-                OBS_SIZE,):
-            raise ValueError(f"{self.name} needs the PAM-Track observation, a Box of shape "
-                             f"({OBS_SIZE},), got {observation_space!r}")
-        if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (1,):
-            raise ValueError(f"{self.name} needs a Box action space of shape (1,), got "
-                             f"{action_space!r}")
+        low, high = check_spaces(self.name, observation_space, action_space)
         ratio = 1.0 / (self.policy_hz * dt_s)
-        n = round(ratio)
-        if n < 1 or abs(ratio - n) > 1e-6 * n:
+        decimation = round(ratio)
+        if decimation < 1 or abs(ratio - decimation) > 1e-6 * decimation:
             raise ValueError(
                 f"{self.name}: the policy acts at {self.policy_hz:g} Hz; the loop's "
                 f"{1.0 / dt_s:g} Hz must be an integer multiple of it (e.g. 1000 Hz)")
         self.dt_s = dt_s
-        self.decimation = n
+        self.decimation = decimation
         self.u_max_v = float(u_max_v)
-        self._low = float(action_space.low[0])
-        self._high = float(action_space.high[0])
+        self._low, self._high = low, high
+        self.n = n
         self._k = 0
         self.decisions = 0
-        self._x_last = 0.0
-        self._action = np.zeros(1, np.float32)
-        self.policy_obs = np.zeros(OBS_SIZE, np.float32)
+        self._x_last = np.zeros(n)
+        self._action = np.zeros((n, 1), np.float32)
+        self.policy_obs = np.zeros((n, OBS_SIZE), np.float32)
+
+    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
+              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
+        """Clear the state before an episode of one rig: ``reset_batch(1, ...)``; see
+        :class:`pam_gym.controllers.base.Controller`."""
+        self.reset_batch(1, dt_s=dt_s, observation_space=observation_space,
+                         action_space=action_space, u_max_v=u_max_v)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """The actions of all ``n`` rigs for one (loop-rate) observation each: (n, 9)
+        in, (n, 1) float32 out, in the action space.
+
+        :raises RuntimeError: before :meth:`reset_batch`.
+        :raises NonFiniteCommandError: the policy's action for a rig is not finite.
+        """
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
+                               "act_batch()")
+        return self._act(check_observation_batch(obs, self.n, self.name))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]."""
+        """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]:
+        ``act_batch(obs[None])[0]``."""
         if self.dt_s is None:
             raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        obs = np.asarray(obs, dtype=np.float32)
-        if obs.shape != (OBS_SIZE,):
-            raise ValueError(f"{self.name}: one observation of shape ({OBS_SIZE},) "
-                             f"expected, got {obs.shape}")
+        if self.n != 1:
+            raise RuntimeError(f"{self.name} was reset for n = {self.n} rigs: use "
+                               "act_batch(obs) with one row per rig, or reset(...) for one")
+        return self._act(check_observation(obs, self.name)[None])[0]
+
+    # --- internals --------------------------------------------------------------------
+    def _act(self, obs: np.ndarray) -> np.ndarray:
         if self._k % self.decimation == 0:
-            x = decode(obs).x_meas
+            obs = obs.astype(np.float32, copy=False)
+            x = obs[:, OBS_X_MEAS].astype(np.float64) * OBS_SCALES[OBS_X_MEAS]
             p_obs = obs.copy()
             if self.decisions == 0:
-                v = 0.0
+                v = np.zeros(self.n)
             else:
                 v = (x - self._x_last) / (self.decimation * self.dt_s) / OBS_SCALES[OBS_V_MEAS]
             bound = OBS_BOUNDS[OBS_V_MEAS]
-            p_obs[OBS_V_MEAS] = min(max(v, -bound), bound)
-            p_obs[OBS_U_PREV] = self._action[0]
+            p_obs[:, OBS_V_MEAS] = np.clip(v, -bound, bound)
+            p_obs[:, OBS_U_PREV] = self._action[:, 0]
             self._x_last = x
             self.policy_obs = p_obs
-            self._action = self._policy_action(p_obs)
+            self._action = self._policy_actions(p_obs)
             self.decisions += 1
         self._k += 1
         return self._action.copy()
 
-    # --- internals --------------------------------------------------------------------
-    def _policy_action(self, p_obs: np.ndarray) -> np.ndarray:
+    def _policy_actions(self, p_obs: np.ndarray) -> np.ndarray:
+        """The policy's actions for rebuilt observations (n, 9): (n, 1) float32, clipped
+        to the action space."""
         o = p_obs
         if self.obs_rms is not None:
-            o = np.clip((p_obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self._eps),
+            o = np.clip((p_obs - self.obs_rms.mean) / self._std,
                         -self._clip_obs, self._clip_obs).astype(np.float32)
-        a, _ = self.model.predict(o, deterministic=self.deterministic)
-        a = float(np.asarray(a).reshape(-1)[0])
-        if not math.isfinite(a):
-            raise FloatingPointError(f"{self.name} computed a non-finite action from {p_obs}")
-        return np.array([min(max(a, self._low), self._high)], np.float32)
+        if self.actor is not None:
+            a = self.actor(np.ascontiguousarray(o))
+        else:
+            a = np.concatenate([np.asarray(self.model.predict(
+                row[None], deterministic=self.deterministic)[0], np.float32).reshape(1, -1)
+                for row in o])
+        a = a[:, :1]
+        bad = ~np.isfinite(a[:, 0])
+        if bad.any():
+            rigs = np.flatnonzero(bad)
+            out = np.clip(a, self._low, self._high).astype(np.float32)
+            raise NonFiniteCommandError(
+                f"{self.name} computed a non-finite action ({a[rigs[0], 0]}) from "
+                f"{p_obs[rigs[0]]} (rig {rigs[0]}; {rigs.size} of {a.shape[0]} rigs "
+                "failed)", rigs, out)
+        return np.clip(a, self._low, self._high).astype(np.float32)
 
     def __repr__(self) -> str:
         return (f"PolicyController(algo={self.algo!r}, model={str(self.files.model)!r}, "

@@ -4,7 +4,9 @@
 names; ``@controllers.register(name)`` and ``controllers.register_lazy(name,
 "module:attr")`` add more, and so does an entry point in the group
 ``pam_gym.controllers``. Every controller acts on the observation only
-(:mod:`pam_gym.observation`) and follows :class:`pam_gym.controllers.base.Controller`.
+(:mod:`pam_gym.observation`) and follows :class:`pam_gym.controllers.base.Controller`;
+the built-in ones also follow :class:`pam_gym.controllers.base.BatchController` (n rigs
+at once, ``reset_batch``/``act_batch``; :func:`is_batched` tells which do).
 
 =========================  ==========================================================
 name                       controller
@@ -17,7 +19,13 @@ name                       controller
 =========================  ==========================================================
 """
 
-from pam_gym.controllers.base import BaseController, Controller
+from pam_gym.controllers.base import (
+    BaseController,
+    BatchController,
+    Controller,
+    NonFiniteCommandError,
+    is_batched,
+)
 from pam_gym.controllers.pid import PID
 from pam_gym.controllers.pismc import PISMC
 from pam_gym.controllers.registry import (
@@ -32,12 +40,15 @@ from pam_gym.controllers.smc import SMC
 
 __all__ = [
     "BaseController",
+    "BatchController",
     "Controller",
+    "NonFiniteCommandError",
     "ENTRY_POINT_GROUP",
     "PID",
     "PISMC",
     "SMC",
     "available",
+    "is_batched",
     "make",
     "register",
     "register_lazy",

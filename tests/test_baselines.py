@@ -95,9 +95,18 @@ def test_a_few_hundred_steps_of_training_write_model_card_logs_and_checkpoints(t
     assert (out / "vecnormalize.pkl").is_file() == (algo == "ppo")
 
 
+#: How far the compiled actor (pam_gym.baselines.actor) may lie from model.predict, in
+#: the action: float32 rounding of the layer sums summed in another order (measured up
+#: to 2e-5 on the shipped agents, the error growing with the size of the activations).
+PREDICT_ATOL = 1e-4
+
+
 def test_save_load_round_trip_gives_identical_actions(tiny_run):
+    from pam_gym.baselines.actor import compile_actor
+
     algo, out, result = tiny_run
     ctrl = PolicyController(algo, out)
+    in_memory = compile_actor(result.model)  # the trained weights, never saved
     env = gym.make("PAM-Track-v0", control_hz=100.0)
     norm = result.model.get_vec_normalize_env()
     obs, _ = env.reset(seed=3)
@@ -106,8 +115,10 @@ def test_save_load_round_trip_gives_identical_actions(tiny_run):
     for _ in range(50):  # at the policy's own rate the controller passes obs through
         a = ctrl.act(obs)
         o = norm.normalize_obs(obs) if norm is not None else obs
+        np.testing.assert_array_equal(a, in_memory(o.astype(np.float32)[None])[0])
         expected, _ = result.model.predict(o, deterministic=True)
-        np.testing.assert_array_equal(a, np.asarray(expected, np.float32).reshape(1))
+        np.testing.assert_allclose(a, np.asarray(expected, np.float32).reshape(1),
+                                   rtol=0, atol=PREDICT_ATOL)
         obs, *_ = env.step(a)
 
 
@@ -161,7 +172,7 @@ def test_decimation_rebuilds_the_100hz_observation_at_ideal_fidelity(algo):
     assert ctrl.decimation == 10
     for _ in range(150):  # 1.5 s
         a = ctrl.act(o_fast)
-        np.testing.assert_allclose(ctrl.policy_obs, o_slow, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(ctrl.policy_obs[0], o_slow, rtol=0, atol=1e-5)
         held = a.copy()
         for _ in range(9):
             o_fast, *_ = fast.step(a)
@@ -169,6 +180,99 @@ def test_decimation_rebuilds_the_100hz_observation_at_ideal_fidelity(algo):
             np.testing.assert_array_equal(a, held)  # the action is held for 10 ms
         o_fast, *_ = fast.step(a)
         o_slow, *_ = slow.step(held)
+
+
+def _alone_then_batch(algo, seeds, steps=300):
+    """Each seed's lab rig alone through reset/act at 1 kHz, in closed loop (1 Hz sine and
+    step references alternate): (observations (steps, K, 9), actions (steps, K, 1), the
+    controller's rebuilt observations at its decisions (decisions, K, 9))."""
+    obs_all, act_all, seen_all = [], [], []
+    for j, seed in enumerate(seeds):
+        ctrl = PolicyController(algo)
+        env = gym.make("PAM-Track-v0", reference="step" if j % 2 else "sine_1hz")
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset(dt_s=1e-3, observation_space=env.observation_space,
+                   action_space=env.action_space)
+        rows, acts, seen = [], [], []
+        for k in range(steps):
+            a = ctrl.act(obs)
+            rows.append(obs)
+            acts.append(a)
+            if k % ctrl.decimation == 0:
+                seen.append(ctrl.policy_obs[0])
+            obs, *_ = env.step(a)
+        obs_all.append(rows)
+        act_all.append(acts)
+        seen_all.append(seen)
+    return tuple(np.array(x).transpose(1, 0, 2) for x in (obs_all, act_all, seen_all))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_a_batch_gives_each_rig_bit_for_bit_the_actions_it_gets_alone(algo):
+    from pam_gym.controllers.base import is_batched
+
+    obs, alone, _ = _alone_then_batch(algo, seeds=[0, 1, 2, 3])
+    ctrl = PolicyController(algo)
+    assert is_batched(ctrl) and ctrl.actor is not None
+    env = gym.make("PAM-Track-v0")
+    ctrl.reset_batch(obs.shape[1], dt_s=1e-3, observation_space=env.observation_space,
+                     action_space=env.action_space)
+    batch = np.array([ctrl.act_batch(o) for o in obs])
+    assert batch.dtype == np.float32 and batch.shape == alone.shape
+    np.testing.assert_array_equal(batch, alone)
+    assert ctrl.policy_obs.shape == (4, 9) and ctrl.decisions == 30
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_the_compiled_actor_acts_as_model_predict_to_float32_rounding(algo):
+    _, actions, seen = _alone_then_batch(algo, seeds=[5], steps=1000)
+    ctrl = PolicyController(algo)
+    o = seen[:, 0]
+    if ctrl.obs_rms is not None:
+        o = np.clip((o - ctrl.obs_rms.mean) / np.sqrt(ctrl.obs_rms.var + ctrl._eps),
+                    -ctrl._clip_obs, ctrl._clip_obs).astype(np.float32)
+    expected = np.concatenate([ctrl.model.predict(r[None], deterministic=True)[0] for r in o])
+    np.testing.assert_allclose(actions[::10, 0], np.clip(expected, -1, 1), rtol=0,
+                               atol=PREDICT_ATOL)
+    # and the kernel's clip/unscale is SB3's, bit for bit
+    from pam_gym.baselines.actor import CompiledActor
+
+    raw = np.linspace(-1.5, 1.5, 301, dtype=np.float32)[:, None]
+    space = ctrl.model.policy.action_space
+    for post, want in (("unscale", ctrl.model.policy.unscale_action(raw)),
+                       ("clip", np.clip(raw, space.low, space.high))):
+        identity = CompiledActor([("linear", (np.ones((1, 1)), np.zeros(1)))], 1, post, space)
+        np.testing.assert_array_equal(identity(raw), want)
+
+
+def test_policy_act_batch_refuses_a_batch_of_another_size():
+    ctrl = PolicyController("td3")
+    env = gym.make("PAM-Track-v0")
+    ctrl.reset_batch(2, dt_s=1e-3, observation_space=env.observation_space,
+                     action_space=env.action_space)
+    with pytest.raises(ValueError, match="3 rows but reset_batch was given n = 2"):
+        ctrl.act_batch(np.zeros((3, 9), np.float32))
+    with pytest.raises(RuntimeError, match="n = 2 rigs: use act_batch"):
+        ctrl.act(np.zeros(9, np.float32))
+    with pytest.raises(TypeError, match="dtype int64"):
+        ctrl.act_batch(np.zeros((2, 9), np.int64))
+
+
+def test_a_policy_whose_actor_is_not_compiled_predicts_row_by_row_the_same():
+    obs, alone, _ = _alone_then_batch("sac", seeds=[0, 1], steps=60)
+    ctrl = PolicyController("sac")
+    ctrl.actor = None  # as for an architecture compile_actor does not know
+    env = gym.make("PAM-Track-v0")
+    ctrl.reset_batch(2, dt_s=1e-3, observation_space=env.observation_space,
+                     action_space=env.action_space)
+    batch = np.array([ctrl.act_batch(o) for o in obs])
+    np.testing.assert_allclose(batch, alone, rtol=0, atol=PREDICT_ATOL)
+    single = PolicyController("sac")
+    single.actor = None
+    single.reset_batch(1, dt_s=1e-3, observation_space=env.observation_space,
+                       action_space=env.action_space)
+    np.testing.assert_array_equal(np.array([single.act_batch(o[:1]) for o in obs]),
+                                  batch[:, :1])
 
 
 def test_a_loop_rate_that_is_not_a_multiple_of_the_policy_rate_is_refused():

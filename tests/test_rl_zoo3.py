@@ -77,9 +77,11 @@ def test_the_controller_acts_as_the_rl_zoo3_model_on_its_normalised_observations
     for _ in range(40):
         a = ctrl.act(obs)
         expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
-        np.testing.assert_array_equal(a, np.asarray(expected, np.float32).reshape(1))
+        # float32 rounding of the compiled actor (tests/test_baselines.py, PREDICT_ATOL)
+        np.testing.assert_allclose(a, np.asarray(expected, np.float32).reshape(1), rtol=0,
+                                   atol=1e-4)
         raw, _ = model.predict(obs, deterministic=True)
-        moved |= not np.array_equal(a, np.asarray(raw, np.float32).reshape(1))
+        moved |= np.abs(a - np.asarray(raw, np.float32).reshape(1)).max() > 1e-3
         obs, *_ = env.step(a)
     assert moved  # normalisation changes the actions: the statistics really are applied
 
