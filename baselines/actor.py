@@ -2,9 +2,9 @@
 
 :class:`pam_gym.baselines.policy.PolicyController` must give rig i of a batch, bit for
 bit, the action that rig gets alone. ``model.predict`` on an (n, 9) batch cannot: torch's
-matrix products sum in an order that depends on the batch size (the shipped SAC's
-actions on a batch of 4096 differ from the same observations one at a time by up to a
-few 1e-6; :func:`batch_dependence` measures it). :func:`compile_actor` therefore reads
+matrix products sum in an order that depends on the batch size (:func:`batch_dependence`
+measures it; for the shipped agents at n = 1024 it is up to a few 1e-6, the last column
+of ``python -m pam_gym.controllers.speed``). :func:`compile_actor` therefore reads
 the actor's layers out of the policy once and :class:`CompiledActor` evaluates them in
 numba, one row after another with one fixed summation order (each output starts at 0,
 adds ``x_k W_jk`` for k = 0, 1, ... in float32, then the bias), so a row's result cannot

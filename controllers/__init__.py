@@ -20,6 +20,7 @@ name                       controller
 """
 
 from pam_gym.controllers.base import (
+    BaseBatchController,
     BaseController,
     BatchController,
     Controller,
@@ -39,6 +40,7 @@ from pam_gym.controllers.registry import (
 from pam_gym.controllers.smc import SMC
 
 __all__ = [
+    "BaseBatchController",
     "BaseController",
     "BatchController",
     "Controller",

@@ -56,11 +56,12 @@ from numba import njit
 from numpy.typing import NDArray
 
 from pam_gym.controllers.filters import check_batch_size, check_sample_time, clip
-from pam_gym.observation import OBS_SIZE
+from pam_gym.observation import OBS_SIZE, Measurement, decode
 
 __all__ = [
     "BatchController",
     "Controller",
+    "BaseBatchController",
     "BaseController",
     "NonFiniteCommandError",
     "build_gains",
@@ -321,39 +322,117 @@ def build_gains(gains_cls: type, overrides: dict[str, Any]) -> Any:
     return gains
 
 
-class BaseController(abc.ABC):
-    """Shared machinery of the built-in classical controllers: both protocols, the space
-    and observation checks, volts -> action.
+class _GainsController:
+    """What both base classes share: gains, the reset checks, the repr."""
+
+    name: str = "base"
+    Gains: ClassVar[type]
+
+    def __init__(self, **overrides: Any) -> None:
+        self.gains = build_gains(self.Gains, overrides)
+        self.dt_s: float | None = None
+        self.u_max_v = 2.5
+        self._low = -1.0
+        self._high = 1.0
+
+    def _check_reset(self, dt_s: float, observation_space: Any, action_space: Any,
+                     u_max_v: float) -> None:
+        dt_s = check_sample_time(dt_s)
+        u_max = float(u_max_v)
+        if not math.isfinite(u_max) or u_max <= 0.0:
+            raise ValueError(f"u_max_v = {u_max_v!r} must be finite and > 0 V (paper: 2.5)")
+        self._low, self._high = check_spaces(self.name, observation_space, action_space)
+        self.dt_s = dt_s
+        self.u_max_v = u_max
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, gains={self.gains})"
+
+
+class BaseController(_GainsController, abc.ABC):
+    """A one-rig controller written in Python: the base class for your own.
+
+    Gives the space checks, the observation decoded into SI units, gain validation and
+    volts -> action. Subclasses set ``name`` and ``Gains`` (a frozen dataclass built with
+    :func:`gain`), and implement :meth:`_reset_state` and :meth:`_control` (a
+    :class:`~pam_gym.observation.Measurement` in SI units -> valve command in V). Such a
+    controller follows :class:`Controller` only; a harness runs it one rig at a time.
+    The built-in controllers derive from :class:`BaseBatchController` instead.
+
+    :param overrides: gain name -> value, replacing the defaults of ``Gains``.
+    """
+
+    def reset(
+        self,
+        *,
+        dt_s: float,
+        observation_space: gym.spaces.Box,
+        action_space: gym.spaces.Box,
+        u_max_v: float = 2.5,
+    ) -> None:
+        """Clear all internal state; see :class:`Controller`."""
+        self._check_reset(dt_s, observation_space, action_space, u_max_v)
+        self._reset_state()
+
+    def act(self, obs: np.ndarray) -> NDArray[np.float32]:
+        """The action for one observation (float32, shape (1,), inside the action space).
+
+        :raises NonFiniteCommandError: the command is not finite.
+        """
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
+        obs = check_observation(obs, self.name)
+        u_v = float(self._control(decode(obs)))
+        if not math.isfinite(u_v):
+            raise NonFiniteCommandError(
+                f"{self.name} computed a non-finite command ({u_v}) from observation {obs}",
+                np.zeros(1, np.int64), np.full((1, 1), np.nan, np.float32))
+        return self.volts_to_action(u_v)
+
+    def volts_to_action(self, u_v: float) -> NDArray[np.float32]:
+        """Valve command (V) -> action u / u_max_v, clipped to the action space."""
+        a = min(max(u_v / self.u_max_v, self._low), self._high)
+        return np.array([a], dtype=np.float32)
+
+    def clip_volts(self, u_v: float) -> float:
+        """Clip a command to +-u_max_v, V."""
+        return min(max(u_v, -self.u_max_v), self.u_max_v)
+
+    @abc.abstractmethod
+    def _reset_state(self) -> None:
+        """Rebuild filters and clear every state (``self.dt_s`` is set)."""
+
+    @abc.abstractmethod
+    def _control(self, m: Measurement) -> float:
+        """One sample: measurement in SI units -> valve command, V."""
+
+
+class BaseBatchController(_GainsController, abc.ABC):
+    """The built-in classical controllers' base: both protocols on one compiled kernel.
 
     Subclasses set ``name``, ``Gains`` (a frozen dataclass built with :func:`gain`),
     ``COLUMNS`` (the number of float64 state values per rig) and ``LAST`` (the names of
     the internals their law records per rig), and implement :meth:`_reset_state` (the
     constants of the law for ``self.dt_s``) and :meth:`_step` (one sample of every rig,
-    normally one compiled kernel looping over the rigs: decode the observation row, the
+    normally one numba kernel looping over the rigs: decode the observation row, the
     law in volts, :func:`store_action`). The state of the n rigs is ONE array
     ``self._st`` of shape (n, COLUMNS + len(LAST)), zeroed by every reset: the law's
     state in the first COLUMNS columns, the recorded internals after them. Everything
     numeric happens in the kernel, so :meth:`act` (n = 1) and :meth:`act_batch` run the
-    same code.
+    same code, and a rig's row never reads another's.
 
     :param overrides: gain name -> value, replacing the defaults of ``Gains``.
     """
 
-    name: str = "base"
-    Gains: ClassVar[type]
     #: float64 state values per rig
     COLUMNS: ClassVar[int] = 0
     #: names of the per-rig internals the law records each sample (see :attr:`last`)
     LAST: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **overrides: Any) -> None:
-        self.gains = build_gains(self.Gains, overrides)
-        self.dt_s: float | None = None
+        super().__init__(**overrides)
         #: number of rigs of the last reset_batch (1 after reset)
         self.n = 0
-        self.u_max_v = 2.5
-        self._low = -1.0
-        self._high = 1.0
         self._st = np.zeros((0, self.COLUMNS + len(self.LAST)))
         self._stepped = False
 
@@ -373,13 +452,7 @@ class BaseController(abc.ABC):
             sample time, voltage or space.
         """
         n = check_batch_size(n)
-        dt_s = check_sample_time(dt_s)
-        u_max = float(u_max_v)
-        if not math.isfinite(u_max) or u_max <= 0.0:
-            raise ValueError(f"u_max_v = {u_max_v!r} must be finite and > 0 V (paper: 2.5)")
-        self._low, self._high = check_spaces(self.name, observation_space, action_space)
-        self.dt_s = dt_s
-        self.u_max_v = u_max
+        self._check_reset(dt_s, observation_space, action_space, u_max_v)
         self.n = n
         self._st = np.zeros((n, self.COLUMNS + len(self.LAST)))
         self._stepped = False
@@ -426,8 +499,9 @@ class BaseController(abc.ABC):
         out = np.empty((obs.shape[0], 1), np.float32)
         self._stepped = True
         if self._step(obs, out):
-            raise_non_finite(self.name, out, obs,
-                             self._st[:, self.COLUMNS + self.LAST.index("u")])
+            commands = (self._st[:, self.COLUMNS + self.LAST.index("u")] if "u" in self.LAST
+                        else np.full(obs.shape[0], np.nan))
+            raise_non_finite(self.name, out, obs, commands)
         return out
 
     @property
@@ -449,6 +523,3 @@ class BaseController(abc.ABC):
         """One sample of every rig: write the actions into ``out`` (n, 1) (NaN for a
         non-finite command, see :func:`store_action`) and the internals into the LAST
         columns of ``self._st``; return the number of rigs whose command was not finite."""
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(name={self.name!r}, gains={self.gains})"

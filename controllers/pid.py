@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.base import BaseBatchController, gain, store_action
 from pam_gym.controllers.filters import (
     DIFFERENCE_COLUMNS,
     LOWPASS_COLUMNS,
@@ -105,7 +105,7 @@ class PIDGains:
     derivative_cutoff_hz: float = gain(50.0, "Hz", doc="derivative low-pass cut-off")
 
 
-class PID(BaseController):
+class PID(BaseBatchController):
     """PID with filtered derivative, clamping anti-windup and velocity feedforward, for
     one rig or a batch (:class:`pam_gym.controllers.base.BatchController`).
 

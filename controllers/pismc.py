@@ -69,7 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.base import BaseBatchController, gain, store_action
 from pam_gym.controllers.filters import (
     DIFFERENCE_COLUMNS,
     LOWPASS_COLUMNS,
@@ -173,7 +173,7 @@ class PISMCGains:
             )
 
 
-class PISMC(BaseController):
+class PISMC(BaseBatchController):
     """PI sliding-mode controller (eqs 18, 24, 25; the module docstring), for one rig or
     a batch (:class:`pam_gym.controllers.base.BatchController`).
 

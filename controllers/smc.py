@@ -108,7 +108,7 @@ from numpy.typing import ArrayLike, NDArray
 from pam_gym._index import KAV, MU, PATM, PS, C, R, T
 from pam_gym._index import K as K_SPRING
 from pam_gym._index import M as MASS
-from pam_gym.controllers.base import BaseController, gain, store_action
+from pam_gym.controllers.base import BaseBatchController, gain, store_action
 from pam_gym.controllers.filters import check_batch_size, clip, integrator_peek
 from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration, force_area, force_area_slope, volume
@@ -408,7 +408,7 @@ class SMCGains:
     )
 
 
-class SMC(BaseController):
+class SMC(BaseBatchController):
     """Integral sliding-mode controller with model-based equivalent control, for one rig
     or a batch (:class:`pam_gym.controllers.base.BatchController`; every rig believes in
     the same nominal model).

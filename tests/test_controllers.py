@@ -508,6 +508,37 @@ def test_a_scalar_only_third_party_controller_is_a_controller_but_not_batched() 
     assert _reset(ctrl).act(np.zeros(OBS_SIZE, np.float32))[0] == pytest.approx(0.4)
 
 
+def test_a_python_base_controller_subclass_acts_on_one_rig_and_is_not_batched() -> None:
+    from dataclasses import dataclass
+
+    from pam_gym.controllers.base import BaseController, NonFiniteCommandError, is_batched
+
+    @dataclass(frozen=True)
+    class ProportionalGains:
+        kp: float = controllers.base.gain(1000.0, "V/m")
+
+    class Proportional(BaseController):
+        name = "proportional"
+        Gains = ProportionalGains
+
+        def _reset_state(self) -> None:
+            self.calls = 0
+
+        def _control(self, m) -> float:
+            self.calls += 1
+            return self.gains.kp * (m.x_ref - m.x_meas)
+
+    ctrl = _reset(Proportional(kp=500.0))
+    assert isinstance(ctrl, controllers.Controller) and not is_batched(ctrl)
+    a = ctrl.act(_obs(10e-3, 0.0, 11e-3))
+    assert a.dtype == np.float32 and a[0] == pytest.approx(500.0 * 1e-3 / 2.5, rel=1e-6)
+    assert ctrl.act(_obs(0.0, 0.0, 30e-3))[0] == 1.0 and ctrl.calls == 2
+    with pytest.raises(NonFiniteCommandError, match="non-finite command"):
+        ctrl.act(_obs(np.nan, 0.0, 30e-3))
+    with pytest.raises(ValueError, match="kp"):
+        Proportional(kp=-1.0)
+
+
 def test_act_batch_refuses_a_batch_of_another_size_shape_or_dtype() -> None:
     ctrl = _reset_batch(controllers.make("pismc"), 3)
     with pytest.raises(ValueError, match=r"4 rows but reset_batch was given n = 3"):
