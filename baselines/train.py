@@ -454,6 +454,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     :raises KeyboardInterrupt: after saving the current model as a checkpoint (the
         exception's ``checkpoint`` attribute holds its path).
     """
+    _check_out(Path(out), force)  # first: cheap, and the rl extra's check imports torch
     require_extra("rl", "pam-train")
     cfg = load_config(algo, config)
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
@@ -462,7 +463,6 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     if seed < 0 or seed + cfg.n_envs > HELD_OUT_SEED:
         raise ConfigError(f"seed = {seed} must lie in [0, {HELD_OUT_SEED - cfg.n_envs}] so "
                           f"the training envs' seeds stay below the held-out {HELD_OUT_SEED}")
-    _check_out(Path(out), force)
     out = Path(out)
     if tensorboard:
         try:

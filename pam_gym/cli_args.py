@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shlex
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -82,14 +83,11 @@ class ArgumentParser(argparse.ArgumentParser):
         given = getattr(self, "_given", None)
         if action.option_strings and given is not None:
             if action in given:
-                def shown(values: list[str]) -> str:
-                    return " ".join(values) if values else "once"
-
+                values = (f" ({shlex.join(given[action])}, then {shlex.join(arg_strings)})"
+                          if given[action] or arg_strings else "")
                 many = ", with all its values after one flag" if action.nargs in ("+", "*") \
                     else ""
-                raise argparse.ArgumentError(
-                    action, f"given twice ({shown(given[action])}, then "
-                    f"{shown(arg_strings)}); give it once{many}")
+                raise argparse.ArgumentError(action, f"given twice{values}; give it once{many}")
             given[action] = list(arg_strings)
         return super()._get_values(action, arg_strings)
 
