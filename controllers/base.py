@@ -1,4 +1,4 @@
-"""The controller protocols and the small base class every built-in controller shares.
+"""The controller protocols and the base classes of the built-in controllers and yours.
 
 A controller sees only the observation (``pam_gym.observation``: what the rig measures,
 the reference and its own last command); it never sees the environment's ``info``.
@@ -28,6 +28,11 @@ is ``reset_batch(1, ...)`` and its ``act(obs)`` is ``act_batch(obs[None])[0]``, 
 compiled code. :func:`is_batched` tells a harness whether it may batch a controller; a
 third-party controller with only ``reset``/``act`` still follows :class:`Controller`,
 and a harness runs it one rig at a time.
+
+Two base classes. :class:`BaseController` is for your own controllers in Python: one
+rig, ``_control(measurement) -> volts``. :class:`BaseBatchController` is what the
+built-in classical controllers derive from: the state of n rigs in one float64 array
+and the law in one numba kernel over the rigs.
 
 Errors: a batch of the wrong shape or a count other than reset_batch's ``n`` is a
 ``ValueError`` naming both; a non-float observation a ``TypeError``; a non-finite
@@ -76,7 +81,13 @@ __all__ = [
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the evaluation harness and the registry expect of a controller: one rig."""
+    """What the evaluation harness and the registry expect of a controller: one rig.
+
+    A controller that can also step many rigs at once follows :class:`BatchController`
+    as well (``reset_batch(n, ...)``, ``act_batch(obs (n, 9)) -> (n, 1)``); its
+    ``reset``/``act`` must then be the case n = 1 of the same code. :func:`is_batched`
+    tells the two kinds apart.
+    """
 
     name: str
 
@@ -142,7 +153,9 @@ def is_batched(ctrl: Any) -> bool:
 class NonFiniteCommandError(FloatingPointError):
     """A controller computed a non-finite command for one or more rigs of a batch.
 
-    The other rigs' state has advanced normally and their actions are valid.
+    The other rigs' state has advanced normally and their actions are valid; a failed
+    rig's state is no longer finite, so it fails again at every later call until the next
+    reset (a harness records it and carries on with the others' actions).
 
     :param message: what happened. :param rigs: indices of the failing rigs, int64.
     :param actions: the batch's actions, (n, 1) float32, NaN at the failing rigs.
