@@ -45,12 +45,41 @@ from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
 from pam_gym.references import Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
-from pam_gym.settings import resolve_reference_spec, resolve_settings
+from pam_gym.settings import TrackSettings, resolve_reference_spec, resolve_settings
 
 __all__ = ["PAMTrackVectorEnv", "MAX_RENDERED_ENVS"]
 
 #: ``render()`` draws the first this many envs.
 MAX_RENDERED_ENVS = 4
+
+
+def _settings_per_env(n: int, fidelity: Any, params: Any, *common: Any) -> list[TrackSettings]:
+    """The checked settings of each of ``n`` envs: ``fidelity`` and ``params`` are one
+    value for all envs or a list or tuple of ``n`` (the class docstring)."""
+    per_env = {}
+    for name, value in (("fidelity", fidelity), ("params", params)):
+        if isinstance(value, (list, tuple)):
+            if len(value) != n:
+                raise ValueError(
+                    f"{name} is a sequence of {len(value)}; pass one value for all envs or "
+                    f"a sequence of num_envs = {n}"
+                )
+            per_env[name] = value
+    if not per_env:
+        return [resolve_settings(fidelity, params, *common)] * n
+    made: dict[tuple[int, int], TrackSettings] = {}  # one check per distinct pair
+    out = []
+    for i in range(n):
+        f = per_env["fidelity"][i] if "fidelity" in per_env else fidelity
+        p = per_env["params"][i] if "params" in per_env else params
+        key = (id(f), id(p))  # the objects live in the caller's sequences meanwhile
+        if key not in made:
+            try:
+                made[key] = resolve_settings(f, p, *common)
+            except ValueError as err:
+                raise ValueError(f"env {i}: {err}") from None
+        out.append(made[key])
+    return out
 
 
 @njit(cache=True)
@@ -81,6 +110,12 @@ class PAMTrackVectorEnv(VectorEnv):
       included).
     - ``reset(options={"reference": r})`` sets the reference of every env (kept for
       later resets); ``r`` may be one id or Reference, or a sequence of ``num_envs``.
+    - Plants and rigs per env: ``params`` and ``fidelity`` may each be a list or tuple
+      of ``num_envs`` values (env i gets entry i, kept for every episode; with
+      ``randomize`` each env draws around its own plant and rig). Each entry is checked
+      as the scalar env checks its argument (a ``ValueError`` names the env), so env i
+      reproduces a scalar env made with ``params[i]`` and ``fidelity[i]``. The other
+      arguments (control rate, reward weights, ...) are common to all envs.
     - Actions: real numbers (any int or float dtype, a list, or anything with
       ``__array__``) of shape (num_envs, 1) or (num_envs,). As in the scalar env,
       strings, None, bools, complex numbers and dicts are a ``TypeError``, another
@@ -102,8 +137,8 @@ class PAMTrackVectorEnv(VectorEnv):
         self,
         num_envs: int = 1,
         reference: str | Reference = "random",
-        fidelity: str | LabConfig = "lab",
-        params: PAMParams | str | Mapping[str, float] | None = None,
+        fidelity: str | LabConfig | Sequence[str | LabConfig] = "lab",
+        params: PAMParams | str | Mapping[str, float] | Sequence[Any] | None = None,
         control_hz: float = 1000.0,
         randomize: bool | DomainRandomization = False,
         render_mode: str | None = None,
@@ -117,9 +152,11 @@ class PAMTrackVectorEnv(VectorEnv):
                 f"num_envs = {num_envs!r} must be an integer >= 1, e.g. num_envs=4096"
             )
         n = int(num_envs)
-        self._settings = resolve_settings(
-            fidelity, params, control_hz, randomize, reward_weights, random_duration_s
+        #: The settings of each env (its plant and rig; the rest is common to all).
+        self._env_settings = _settings_per_env(
+            n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s
         )
+        self._settings = self._env_settings[0]
         spec = resolve_reference_spec(reference, self._settings.control_hz)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -139,8 +176,8 @@ class PAMTrackVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator] | None = None
         #: Current episode of each env: reference, plant and lab.
         self.references: list[Reference | None] = [None] * n
-        self.plants: list[PAMParams] = [self._settings.params] * n
-        self.labs: list[LabConfig] = [self._settings.lab] * n
+        self.plants: list[PAMParams] = [s.params for s in self._env_settings]
+        self.labs: list[LabConfig] = [s.lab for s in self._env_settings]
 
         self._sims = np.zeros((n, N_SIM))
         self._params = np.tile(self._settings.params.as_array(), (n, 1))
@@ -196,8 +233,8 @@ class PAMTrackVectorEnv(VectorEnv):
             self._rngs = [seeding.np_random(master + i)[0] for i in range(n)]
         self._ref_specs = specs
         for i in range(n):
-            self._install(i, draw_episode(self._settings, self._ref_specs[i], self._rngs[i],
-                                          self._noise[i]))
+            self._install(i, draw_episode(self._env_settings[i], self._ref_specs[i],
+                                          self._rngs[i], self._noise[i]))
         self._done[:] = True  # step_batch resets every env whose done flag is set
         obs, _, _, _, info = self._run(np.zeros(n))
         self._needs_reset = False
@@ -232,7 +269,7 @@ class PAMTrackVectorEnv(VectorEnv):
         if self._n_done:
             resetting = self._done.copy()
             for i in np.flatnonzero(self._done):
-                self._install(i, draw_episode(self._settings, self._ref_specs[i],
+                self._install(i, draw_episode(self._env_settings[i], self._ref_specs[i],
                                               self._rngs[i], self._noise[i]))
         if self._n_flag:
             # Noise blocks used up on the last step: refill those of the envs that step
