@@ -60,12 +60,9 @@ import os
 import platform
 import shlex
 import shutil
-import signal
 import sys
-import threading
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +90,7 @@ from pam_gym.baselines.files import (
 from pam_gym.cli_args import (
     ArgumentParser,
     check_writable_folder,
+    deferred_sigint,
     fail,
     folder,
     int_at_least,
@@ -243,20 +241,6 @@ def _check_out(out: Path, force: bool) -> None:
                           "replaces only an earlier pam-train run: choose another directory")
 
 
-@contextmanager
-def _no_sigint() -> Iterator[None]:
-    """Ignore Ctrl-C inside (a checkpoint being saved is not cut in half); in the main
-    thread only, the one signals are delivered to."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
-
-
 # --- environments ---------------------------------------------------------------------
 def make_train_env(cfg: TrainConfig, seed: int):  # noqa: ANN201 - a VecEnv
     """``n_envs`` scalar ``PAM-Track-v0`` in a ``DummyVecEnv`` (seeds seed..seed+n-1),
@@ -357,9 +341,10 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
             if s["mean_return"] > self.best:
                 self.best = s["mean_return"]
                 self.best_at = self.num_timesteps
-                self.model.save(out / BEST_MODEL)
-                if norm is not None:
-                    norm.save(str(out / BEST_VECNORMALIZE))
+                with deferred_sigint():  # a zip cut in half is a traceback, not a model
+                    self.model.save(out / BEST_MODEL)
+                    if norm is not None:
+                        norm.save(str(out / BEST_VECNORMALIZE))
 
         def _on_step(self) -> bool:
             if eval_freq > 0 and self.num_timesteps >= self.next_at:
@@ -398,11 +383,20 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
                 self.bar.update(min(self.num_timesteps, total) - self.shown)
                 self.bar.close()
 
+    class WholeCheckpoints(CheckpointCallback):
+        """SB3's checkpoints, each saved whole even if Ctrl-C comes in the middle."""
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.save_freq:
+                return super()._on_step()
+            with deferred_sigint():
+                return super()._on_step()
+
     held = HeldOutEval()
     cbs: list[Any] = [
-        CheckpointCallback(save_freq=max(checkpoint_freq // cfg.n_envs, 1),
-                           save_path=str(out / CHECKPOINTS), name_prefix="model",
-                           save_vecnormalize=cfg.normalize is not None),
+        WholeCheckpoints(save_freq=max(checkpoint_freq // cfg.n_envs, 1),
+                         save_path=str(out / CHECKPOINTS), name_prefix="model",
+                         save_vecnormalize=cfg.normalize is not None),
         held,
     ]
     if progress:
@@ -525,20 +519,25 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         learned = True
         return _finish(model, out, cfg, card, held, eval_episodes, t0)
     except KeyboardInterrupt as err:
-        with _no_sigint():  # a second Ctrl-C does not cut the checkpoint in half
-            if learned:  # stopped while saving or scoring the final model: it may be partial
-                for name in (FINAL_MODEL, VECNORMALIZE):
-                    (out / name).unlink(missing_ok=True)
-            ckpt = interrupted_checkpoint(out, model.num_timesteps)
-            ckpt.parent.mkdir(parents=True, exist_ok=True)
-            model.save(ckpt)
-            norm = model.get_vec_normalize_env()
-            if norm is not None:  # named as the loader looks for it (baselines.files)
-                norm.save(str(stats_path_for(ckpt)))
-            card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
-                        wall_clock_s=round(time.perf_counter() - t0, 1),
-                        checkpoint=str(ckpt))
-            (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+        if getattr(err, "complete", None):  # the run is whole: nothing to save
+            raise
+        ckpt = interrupted_checkpoint(out, model.num_timesteps)
+        try:
+            with deferred_sigint():  # the checkpoint is saved whole
+                if learned:  # stopped while scoring the final model: it is the checkpoint
+                    for name in (FINAL_MODEL, VECNORMALIZE):
+                        (out / name).unlink(missing_ok=True)
+                ckpt.parent.mkdir(parents=True, exist_ok=True)
+                model.save(ckpt)
+                norm = model.get_vec_normalize_env()
+                if norm is not None:  # named as the loader looks for it (baselines.files)
+                    norm.save(str(stats_path_for(ckpt)))
+                card.update(status="interrupted", timesteps_done=int(model.num_timesteps),
+                            wall_clock_s=round(time.perf_counter() - t0, 1),
+                            checkpoint=str(ckpt))
+                (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+        except KeyboardInterrupt:  # a second Ctrl-C, after the checkpoint: stopping anyway
+            pass
         err.checkpoint = str(ckpt)  # type: ignore[attr-defined]
         raise
 
@@ -547,26 +546,39 @@ def _finish(model: Any, out: Path, cfg: TrainConfig, card: dict[str, Any], held:
             eval_episodes: int, t0: float) -> RunResult:
     """Save the trained model, score it on the held-out references, write the card."""
     wall = time.perf_counter() - t0
-    model.save(out / FINAL_MODEL)
     norm = model.get_vec_normalize_env()
-    if norm is not None:
-        norm.save(str(out / VECNORMALIZE))
-    final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm)
-    _append_eval(out / "evaluations.csv", model.num_timesteps, time.perf_counter() - t0, final)
-    if final["mean_return"] > held.best:  # the final model may be the best one
-        held.best = final["mean_return"]
-        held.best_at = int(model.num_timesteps)
-        model.save(out / BEST_MODEL)
+    with deferred_sigint():  # each file whole: a zip cut in half is a traceback
+        model.save(out / FINAL_MODEL)
         if norm is not None:
-            norm.save(str(out / BEST_VECNORMALIZE))
-    card.update(status="done", timesteps_done=int(model.num_timesteps),
-                wall_clock_s=round(wall, 1), held_out_final=final,
-                held_out_best_return=held.best,
-                held_out_best_timesteps=held.best_at, pam_eval=None)
-    (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
+            norm.save(str(out / VECNORMALIZE))
+    final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm)
+    try:
+        _write_final(model, out, card, held, final, norm, wall, t0)
+    except KeyboardInterrupt as err:  # came while the last files were written: all are
+        err.complete = str(out)  # type: ignore[attr-defined]
+        raise
     result = RunResult(card)
     result.model = model
     return result
+
+
+def _write_final(model: Any, out: Path, card: dict[str, Any], held: Any,
+                 final: dict[str, float], norm: Any, wall: float, t0: float) -> None:
+    """The last files of a run, written whole: the evaluation row, the best model, the card."""
+    with deferred_sigint():
+        _append_eval(out / "evaluations.csv", model.num_timesteps, time.perf_counter() - t0,
+                     final)
+        if final["mean_return"] > held.best:  # the final model may be the best one
+            held.best = final["mean_return"]
+            held.best_at = int(model.num_timesteps)
+            model.save(out / BEST_MODEL)
+            if norm is not None:
+                norm.save(str(out / BEST_VECNORMALIZE))
+        card.update(status="done", timesteps_done=int(model.num_timesteps),
+                    wall_clock_s=round(wall, 1), held_out_final=final,
+                    held_out_best_return=held.best,
+                    held_out_best_timesteps=held.best_at, pam_eval=None)
+        (out / MODEL_CARD).write_text(json.dumps(card, indent=2, default=str) + "\n")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -598,10 +610,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write("\n")  # off the progress bar's line
         where = getattr(err, "checkpoint", None)
         if where:
-            return interrupted(PROG, f"the current model is saved as {where} (periodic "
-                               "checkpoints beside it); score it with pam-eval "
+            return interrupted(PROG, f"while it ran: the current model is saved as {where} "
+                               "(periodic checkpoints beside it); score it with pam-eval "
                                f"--controller {args.algo} --model {where}")
-        if card is not None:
+        if card is not None or getattr(err, "complete", None):
             return interrupted(PROG, f"after training; the run is complete in {args.out}")
         return interrupted(PROG, "before training started; nothing was trained")
 

@@ -10,7 +10,8 @@
   :func:`parse_int` is the same check for values validated after parsing.
 - :func:`check_writable_folder`: an output folder that can be written, checked (and
   created) before anything runs.
-- :func:`interrupted`: the one line a command ends with on Ctrl-C (exit status 130).
+- :func:`interrupted`: the one line a command ends with on Ctrl-C (exit status 130);
+  :func:`deferred_sigint`: a block a Ctrl-C does not cut in half (a file being saved).
 - :func:`require_extra_or_exit`: a missing optional dependency as one line naming the
   ``pip install`` command (:mod:`pam_gym.extras`).
 - :func:`add_model_arguments` and :func:`model_overrides`: ``--model``, ``--policy-hz``,
@@ -29,9 +30,12 @@ import argparse
 import math
 import os
 import shlex
+import signal
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any, NoReturn
@@ -41,6 +45,7 @@ __all__ = [
     "ArgumentParser",
     "add_model_arguments",
     "check_writable_folder",
+    "deferred_sigint",
     "fail",
     "folder",
     "int_at_least",
@@ -110,6 +115,28 @@ def interrupted(prog: str, where: str = "") -> int:
     """
     sys.stderr.write(f"{prog}: interrupted (Ctrl-C){' ' + where if where else ''}\n")
     return 130
+
+
+@contextmanager
+def deferred_sigint() -> Iterator[None]:
+    """Run the block whole: a Ctrl-C inside raises ``KeyboardInterrupt`` after it.
+
+    For writing a file that must not be left half written. torch, for one, turns a
+    ``KeyboardInterrupt`` in the middle of writing a zip (an SB3 model) into a
+    ``RuntimeError`` about the zip's end, a traceback instead of the command's Ctrl-C
+    handling. Signals reach the main thread only: elsewhere the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if old is None else old)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _bound(value: int) -> str:
