@@ -289,6 +289,7 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/maps").exists(),
 
 @needs_proc
 def test_ctrl_c_while_pam_eval_loads_a_policy_is_one_line(tmp_path) -> None:
+    pytest.importorskip("torch", reason="a policy controller needs the rl extra")
     code, out, err = _interrupted(
         [str(BIN / "pam-eval"), "--controller", "sac", "--experiments", "step"],
         lambda pid, _: _maps(pid, "libtorch"), tmp_path)  # torch is being imported
@@ -312,6 +313,7 @@ def test_ctrl_c_while_study_workers_start_is_one_line_from_all_processes(tmp_pat
 
 
 def test_ctrl_c_while_pam_train_scores_its_final_model_keeps_a_checkpoint(tmp_path) -> None:
+    pytest.importorskip("stable_baselines3", reason="pam-train needs the rl extra")
     import yaml
 
     from pam_gym.baselines.config import default_config_path
