@@ -6,6 +6,9 @@ process (:mod:`pam_gym.eval.executors`) and gives the same numbers everywhere.
 :func:`run_case` runs and scores it and returns one row of :data:`CASE_COLUMNS`: the
 case, its status, the metrics of :func:`pam_gym.eval.suite.score`, the simulated and wall
 time, and the plant and rig as :data:`pam_gym.quantities.QUANTITIES` columns.
+:func:`run_cases` does the same for a batch of cases, the cases of one controller in one
+native vector env (:func:`pam_gym.eval.batched.run_jobs`): each case's row is the one
+:func:`run_case` gives it, bit for bit (but ``wall_s``), whatever the batch.
 
 Failures are results. A case ends ``ok``, ``terminated`` (the plant left its physical
 range: the env ended the episode, :class:`pam_gym.eval.runner.EpisodeTerminatedError`),
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +40,7 @@ __all__ = [
     "STATUSES",
     "primary_metric",
     "run_case",
+    "run_cases",
     "trace_case",
 ]
 
@@ -111,18 +116,68 @@ def run_case(case: Case) -> dict[str, Any]:
 
     :return: a row of :data:`CASE_COLUMNS`
     """
-    start = time.perf_counter()
+    return run_cases([case])[0]
+
+
+def run_cases(cases: Sequence[Case], batch_size: int | None = None) -> list[dict[str, Any]]:
+    """Run and score a batch of cases; never raises (a failure is a row with its status).
+
+    The cases of one controller (with one set of overrides and one control rate) run
+    together (:func:`pam_gym.eval.batched.run_jobs`: one native vector env of up to
+    ``batch_size`` rigs, one ``act_batch`` per step; a failing case leaves the batch and
+    is run alone, so it is recorded as :func:`run_case` records it). ``wall_s`` of a
+    case is the wall time of its group divided by the group's cases.
+
+    :param cases: the cases, any mix
+    :param batch_size: rigs per vector env; None: each group of cases in one env (the
+        caller chose the batch: :func:`pam_gym.eval.robustness.run_study` hands out
+        batches of at most its ``batch_size`` cases)
+    :return: one row of :data:`CASE_COLUMNS` per case, in the order of ``cases``
+    """
+    from pam_gym.eval.batched import Job, Rig, run_jobs
+
+    groups: dict[tuple[str, tuple[tuple[str, Any], ...], float], list[int]] = {}
+    for i, case in enumerate(cases):
+        groups.setdefault((case.controller, case.overrides, float(case.control_hz)),
+                          []).append(i)
+    rows: list[dict[str, Any] | None] = [None] * len(cases)
+    for (ctrl, overrides, hz), members in groups.items():
+        start = time.perf_counter()
+        done: dict[int, Trace | Exception] = {}
+        rigs = []
+        for i in members:
+            try:
+                rigs.append(Rig(get_experiment(cases[i].experiment),
+                                int(cases[i].noise_seed), cases[i].params, cases[i].lab))
+            except Exception as err:  # noqa: BLE001  (recorded; the study goes on)
+                done[i] = err
+        runs = [i for i in members if i not in done]
+        if runs:
+            outcomes = run_jobs([Job(ctrl, tuple(rigs), dict(overrides))], control_hz=hz,
+                                batch_size=batch_size or len(runs))[0]
+            done.update(zip(runs, outcomes, strict=True))
+        wall_s = (time.perf_counter() - start) / len(members)
+        for i in members:
+            rows[i] = _scored(cases[i], done[i])
+            rows[i]["wall_s"] = wall_s
+    return rows  # type: ignore[return-value]  (every case has its row)
+
+
+def _scored(case: Case, outcome: Trace | Exception) -> dict[str, Any]:
+    """A case's row (but ``wall_s``) from its trace or its failure."""
     row: dict[str, Any] = {"controller": case.controller, "experiment": case.experiment,
                            "point": int(case.point), "status": "ok", "error": ""}
     row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
     row["sim_time_s"] = math.nan
-    try:
-        trace = trace_case(case)
-        row.update(score(trace, case.experiment, case.params))
-        row["sim_time_s"] = trace.duration_s
-    except Exception as err:  # noqa: BLE001  (recorded; the study goes on)
-        row["status"], row["error"] = _status(err), _one_line(err)
-    row["wall_s"] = time.perf_counter() - start
+    if isinstance(outcome, Exception):
+        row["status"], row["error"] = _status(outcome), _one_line(outcome)
+    else:
+        try:
+            row.update(score(outcome, case.experiment, case.params))
+            row["sim_time_s"] = outcome.duration_s
+        except Exception as err:  # noqa: BLE001  (recorded; the study goes on)
+            row["status"], row["error"] = _status(err), _one_line(err)
+    row["wall_s"] = math.nan
     row["noise_seed"] = int(case.noise_seed)
     row.update(quantity_values(case.params, case.lab))
     return row

@@ -24,18 +24,26 @@ The command line is ``pam-eval --robustness N`` / ``--sweep NAME=LO:HI:N``
   and :mod:`pam_gym.eval.robustness_plots`: ``cases.csv``, ``summary.csv``,
   ``report.md`` and the figures
 
-A run computes the cases its folder does not hold yet, appends each to ``cases.jsonl``
-as it finishes (any order: the executor streams them), and returns the study's finished
-cases sorted by experiment, controller and point. Stopped by Ctrl-C, by ``max_cases`` or
-by a lost worker, it keeps what finished; the same call again computes only the rest.
+A run computes the cases its folder does not hold yet in batches: the executor runs
+each batch (cases of one controller on one experiment, up to ``batch_size`` plants:
+:data:`pam_gym.eval.batched.DEFAULT_BATCH_SIZE` by default, fewer when that leaves a
+worker without two batches) in one native vector env
+(:func:`pam_gym.eval.cases.run_cases`), and each case's row is the one
+:func:`pam_gym.eval.cases.run_case` gives it alone, so the results do not depend on the
+batch size, the executor or the number of workers. The run appends the cases of a batch
+to ``cases.jsonl`` as it finishes (any order: the executor streams them), and returns
+the study's finished cases sorted by experiment, controller and point. Stopped by
+Ctrl-C, by ``max_cases`` or by a lost worker, it keeps the batches that finished (a
+batch in flight is computed again); the same call again computes only the rest.
 Every executor gives the same numbers (a case is a pure function of its fields).
 
 A case that ended in ``error`` (an exception that is not a plant failure: a controller
 bug, a missing file) is computed again by the next run, since its cause may have been
 fixed; ``terminated`` and ``diverged`` cases are results of the plant and are kept. The
 cases are generated as the executor asks for them (:meth:`pam_gym.eval.studies.Study.cases`
-is a generator), so a run holds the finished cases and the few in flight, not a list of
-the whole study. The run holds its folder as the one writer
+is a generator), so a run holds the finished cases and the batches being filled (one
+per controller x experiment) or in flight (two per worker), not a list of the whole
+study. The run holds its folder as the one writer
 (:func:`pam_gym.eval.folder_owner.own_folder`): a second run into the same folder is
 refused while the first one lives.
 """
@@ -55,7 +63,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pam_gym.eval.cases import CASE_COLUMNS, Case, run_case
+from pam_gym.eval.cases import CASE_COLUMNS, Case, run_cases
 from pam_gym.eval.folder_owner import own_folder
 from pam_gym.eval.studies import Study
 from pam_gym.eval.study_folder import CASES_FILE, append_case, open_study_folder
@@ -141,6 +149,7 @@ def run_study(
     on_case: Callable[[dict[str, Any]], None] | None = None,
     on_warning: Callable[[str], None] | None = None,
     on_info: Callable[[str], None] | None = None,
+    batch_size: int | None = None,
 ) -> StudyResult:
     """Run the study's missing cases into ``out`` (module docs).
 
@@ -160,11 +169,15 @@ def run_study(
         checked: what runs where (``Monte Carlo, 50 sampled plants + nominal; ...: 153
         cases into study/ (local, 2 worker processes (spawn))``), and ``recomputing 2
         failed cases ...``; default: none
+    :param batch_size: the most cases in a batch (None:
+        :data:`pam_gym.eval.batched.DEFAULT_BATCH_SIZE`); the results do not depend on it
     :raises ValueError: bad executor settings, Ray missing, or ``out`` holding another study,
         an evaluation, or being written by another process
     """
+    from pam_gym.eval.batched import DEFAULT_BATCH_SIZE, check_batch_size
     from pam_gym.eval.executors import Executor, make_executor
 
+    size = check_batch_size(DEFAULT_BATCH_SIZE if batch_size is None else batch_size)
     if max_cases is not None and (isinstance(max_cases, bool) or not isinstance(
             max_cases, (int, np.integer)) or max_cases < 1):
         raise ValueError(f"max_cases = {max_cases!r} must be an integer >= 1")
@@ -174,15 +187,28 @@ def run_study(
     warn = on_warning or (lambda m: warnings.warn(m, RuntimeWarning, stacklevel=3))
     try:
         with own_folder(out, "study"):
-            return _run(study, out, ex, max_cases, progress, on_case, warn, on_info)
+            return _run(study, out, ex, max_cases, progress, on_case, warn, on_info, size)
     finally:
         if own:
             ex.close()
 
 
+def _batches(cases: Iterator[Case], size: int) -> Iterator[tuple[Case, ...]]:
+    """The cases in batches of one controller on one experiment, at most ``size`` each,
+    as they fill (a generator: the cases held are those of unfilled batches)."""
+    filling: dict[tuple[str, str], list[Case]] = {}
+    for case in cases:
+        batch = filling.setdefault((case.controller, case.experiment), [])
+        batch.append(case)
+        if len(batch) == size:
+            yield tuple(filling.pop((case.controller, case.experiment)))
+    for batch in filling.values():
+        yield tuple(batch)
+
+
 def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool | None,
          on_case: Callable[[dict[str, Any]], None] | None, warn: Callable[[str], None],
-         on_info: Callable[[str], None] | None) -> StudyResult:
+         on_info: Callable[[str], None] | None, batch_size: int) -> StudyResult:
     from tqdm.auto import tqdm
 
     from pam_gym.eval.executors import LostCase
@@ -206,12 +232,14 @@ def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool
     todo: Iterator[Case] = study.cases(skip=keep)
     if max_cases is not None:
         todo = itertools.islice(todo, max_cases)
-    in_flight: dict[int, tuple[str, str, int]] = {}  # what the executor took, by index
+    # every worker gets at least two batches, where the study is big enough for that
+    size = max(1, min(batch_size, math.ceil(n_todo / (2 * max(1, ex.workers)))))
+    in_flight: dict[int, list[tuple[str, str, int]]] = {}  # what the executor took
 
-    def handed_out() -> Iterator[Case]:
-        for i, case in enumerate(todo):
-            in_flight[i] = case.key
-            yield case
+    def handed_out() -> Iterator[tuple[Case, ...]]:
+        for i, batch in enumerate(_batches(todo, size)):
+            in_flight[i] = [case.key for case in batch]
+            yield batch
 
     bar = tqdm(total=n_todo, unit="case", disable=(None if progress is None
                else not progress), leave=False, dynamic_ncols=True)
@@ -219,20 +247,22 @@ def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool
     start = time.perf_counter()
     try:
         with open(out / CASES_FILE, "a", encoding="utf-8") as fh:
-            for i, outcome in ex.map_unordered(run_case, handed_out()):
-                key = in_flight.pop(i)
+            for i, outcome in ex.map_unordered(run_cases, handed_out()):
+                keys = in_flight.pop(i)
                 if isinstance(outcome, LostCase):
-                    result.lost.append((key, outcome.message))
-                else:
-                    append_case(fh, outcome)
-                    rows.append(outcome)
+                    result.lost += [(key, outcome.message) for key in keys]
+                    bar.update(len(keys))
+                    continue
+                for row in outcome:
+                    append_case(fh, row)
+                    rows.append(row)
                     result.n_computed += 1
-                    if math.isfinite(outcome["sim_time_s"]):
-                        result.sim_s += outcome["sim_time_s"]
-                    n_failed += outcome["status"] != "ok"
+                    if math.isfinite(row["sim_time_s"]):
+                        result.sim_s += row["sim_time_s"]
+                    n_failed += row["status"] != "ok"
                     if on_case is not None:
-                        on_case(outcome)
-                bar.update(1)
+                        on_case(row)
+                bar.update(len(keys))
                 bar.set_postfix_str(f"{n_failed} failed", refresh=False)
     except KeyboardInterrupt:
         result.interrupted = True

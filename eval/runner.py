@@ -4,7 +4,11 @@
 with the seed, resets the controller with the control period and loops ``act(obs)`` ->
 ``env.step`` until the episode is truncated, recording the TRUE state from ``info``
 (controllers see only the observation) into preallocated arrays: a :class:`Trace`.
-:mod:`pam_gym.eval.suite` runs it for every controller x experiment x seed and scores it.
+
+:func:`run_episodes` runs one controller on one experiment for many seeds and plants at
+once: all rigs in one native vector env, one ``act_batch`` per control step
+(:mod:`pam_gym.eval.batched`), each rig's Trace bit for bit the one :func:`run_episode`
+gives it. :mod:`pam_gym.eval.suite` and the robustness studies run through that engine.
 
 Seed ``s`` means ``env.reset(seed=s)`` and a freshly reset controller, so the same seed
 reproduces a trace bit for bit.
@@ -12,7 +16,7 @@ reproduces a trace bit for bit.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,7 +32,8 @@ from pam_gym.params import PAMParams
 from pam_gym.references import make_reference
 from pam_gym.registration import ENV_ID
 
-__all__ = ["ENV_ID", "EpisodeTerminatedError", "Trace", "make_env", "run_episode"]
+__all__ = ["ENV_ID", "EpisodeTerminatedError", "Trace", "make_env", "run_episode",
+           "run_episodes"]
 
 
 class EpisodeTerminatedError(RuntimeError):
@@ -174,6 +179,18 @@ def run_episode(
             env.close()
 
 
+def terminated_message(t_s: float) -> str:
+    """What :class:`EpisodeTerminatedError` says for an episode terminated at ``t_s`` s."""
+    return (f"the env terminated the episode at t = {t_s:.3f} s (the plant left its "
+            "physical range)")
+
+
+def overrun_message(experiment: Experiment, n_steps: int, control_hz: float) -> str:
+    """What the ``RuntimeError`` says when the env did not truncate after ``n_steps``."""
+    return (f"{experiment.id}: the env ran past {n_steps} steps ({experiment.duration_s} s "
+            f"at {control_hz:g} Hz) without truncating")
+
+
 def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
              seed: int) -> Trace:
     """The loop itself: ``env.reset(seed)``, ``ctrl.reset(...)``, then ``act`` -> ``step``
@@ -198,10 +215,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
     k, truncated = 0, False
     while True:
         if k > n:
-            raise RuntimeError(
-                f"{exp.id}: the env ran past {n} steps ({exp.duration_s} s at "
-                f"{control_hz:g} Hz) without truncating"
-            )
+            raise RuntimeError(overrun_message(exp, n, control_hz))
         buf[0, k] = info["t"]
         buf[1, k] = info["x"]
         buf[2, k] = info["x_ref"]
@@ -214,10 +228,126 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
             break
         obs, _, terminated, truncated, info = step(act(obs))
         if terminated:
-            raise EpisodeTerminatedError(
-                f"the env terminated the episode at t = {info['t']:.3f} s "
-                "(the plant left its physical range)"
-            )
+            raise EpisodeTerminatedError(terminated_message(info["t"]))
     b = buf[:, :k].copy()
     return Trace(label, exp.id, seed, dt_s, b[0], b[1], b[2], b[6] * OBS_SCALES[OBS_X_MEAS],
                  b[3], b[4], b[5])
+
+
+def _per_rig(name: str, value: Any, one: Any) -> list[Any] | None:
+    """``value`` as a list (one entry per rig) when it is a sequence, else None."""
+    if isinstance(value, (list, tuple)) or (name == "seeds" and isinstance(value, np.ndarray)):
+        if isinstance(value, np.ndarray) and value.ndim != 1:
+            raise ValueError(f"{name} has shape {value.shape}; pass one value or a 1-D "
+                             "sequence with one per rig")
+        values = list(value)
+        if not values:
+            raise ValueError(f"{name} is empty; pass at least one {one}")
+        return values
+    return None
+
+
+def run_episodes(
+    controller: Any,
+    experiment: str | Experiment,
+    seeds: int | Sequence[int] = 0,
+    *,
+    plants: str | Mapping[str, float] | PAMParams | Sequence[Any] | None = None,
+    fidelity: str | LabConfig | Sequence[str | LabConfig] = "lab",
+    control_hz: float = 1000.0,
+    controller_overrides: Mapping[str, Any] | None = None,
+    batch_size: int | None = None,
+    errors: str = "raise",
+) -> list[Trace]:
+    """Run one controller through one experiment on many rigs at once; one Trace per rig.
+
+    ``seeds``, ``plants`` and ``fidelity`` are each one value for every rig or a
+    sequence with one value per rig (the sequences must have the same length, which is
+    the number of rigs; all single values: one rig). Rig i is bit for bit
+    ``run_episode(controller, experiment, seeds[i], params=plants[i],
+    fidelity=fidelity[i], ...)``, and its failure is the exception that call raises.
+    A batched controller (:func:`pam_gym.controllers.base.is_batched`) steps up to
+    ``batch_size`` rigs per native vector env with one ``act_batch`` per control step
+    (:mod:`pam_gym.eval.batched`: how failures are isolated); any other controller runs
+    the rigs one after the other through :func:`run_episode`. ::
+
+        traces = run_episodes("pismc", "step", seeds=range(8))        # 8 noise seeds
+        traces = run_episodes("smc", "poly7", seeds=[0, 0], plants=[p1, p2])
+
+    :param controller: a registered name (one instance per batch, made with
+        ``controllers.make(name, **controller_overrides)``), a ``(label, factory)`` pair
+        (``factory()`` per batch), or an instance (reset before each batch)
+    :param experiment: experiment id (:data:`~pam_gym.eval.experiments.EXPERIMENT_IDS`)
+    :param seeds: ``env.reset`` seed(s): integers in [0, 2**63); a ``range`` or 1-D
+        array counts as a sequence
+    :param plants: plant parameters (preset name, overrides dict, PAMParams; None:
+        ``reconstructed``), or a list or tuple of them
+    :param fidelity: ``"lab"``, ``"ideal"`` or a LabConfig, or a list or tuple of them
+    :param control_hz: control rate of every rig, Hz
+    :param controller_overrides: keyword overrides for ``controllers.make``
+    :param batch_size: rigs per vector env (None:
+        :data:`pam_gym.eval.batched.DEFAULT_BATCH_SIZE`, 256); the traces do not depend
+        on it
+    :param errors: ``"raise"``: raise the first failing rig's exception (in rig order)
+        once every rig has run; ``"return"``: that rig's entry of the list is the
+        exception instead of a Trace
+    :raises ValueError: bad arguments (before anything runs): an unknown experiment,
+        preset or fidelity, an impossible plant, sequences of different lengths, a bad
+        seed, control rate, ``batch_size`` or ``errors``
+    :raises TypeError: a seed that is not an integer
+    """
+    from pam_gym.eval.batched import DEFAULT_BATCH_SIZE, Job, Rig, check_batch_size, run_jobs
+    from pam_gym.inputs import check_seed
+    from pam_gym.lab import resolve_fidelity
+    from pam_gym.params import resolve_params
+    from pam_gym.settings import MAX_CONTROL_HZ
+
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors = {errors!r} must be 'raise' or 'return'")
+    size = check_batch_size(DEFAULT_BATCH_SIZE if batch_size is None else batch_size)
+    exp = get_experiment(experiment)
+    if isinstance(control_hz, bool) or not isinstance(control_hz, (int, float)) or not (
+            0.0 < control_hz <= MAX_CONTROL_HZ):
+        raise ValueError(f"control_hz = {control_hz!r} must be a number in (0, "
+                         f"{MAX_CONTROL_HZ:g}] Hz, e.g. 1000.0")
+    if isinstance(seeds, range):
+        seeds = list(seeds)
+    given = {"seeds": _per_rig("seeds", seeds, "seed"),
+             "plants": _per_rig("plants", plants, "plant"),
+             "fidelity": _per_rig("fidelity", fidelity, "fidelity")}
+    lengths = {name: len(v) for name, v in given.items() if v is not None}
+    if len(set(lengths.values())) > 1:
+        raise ValueError("seeds, plants and fidelity give different numbers of rigs ("
+                         + ", ".join(f"{k}: {v}" for k, v in lengths.items())
+                         + "); pass sequences of one length, or single values")
+    n = next(iter(lengths.values()), 1)
+
+    def each(name: str, single: Any, resolve: Any) -> list[Any]:
+        values = given[name]
+        if values is None:
+            return [resolve(single)] * n
+        made: dict[int, Any] = {}
+        out = []
+        for i, v in enumerate(values):
+            if id(v) not in made:
+                try:
+                    made[id(v)] = resolve(v)
+                except (TypeError, ValueError) as err:
+                    raise type(err)(f"{name}[{i}]: {err}") from None
+            out.append(made[id(v)])
+        return out
+
+    seed_list = each("seeds", seeds, lambda s: check_seed(s, "seed"))
+    if any(s is None for s in seed_list):
+        raise TypeError("a seed is None; pass integers in [0, 2**63) (run_episodes "
+                        "reproduces each rig from its seed)")
+    rigs = tuple(Rig(exp, int(s), p, lab) for s, p, lab in zip(
+        seed_list, each("plants", plants, resolve_params),
+        each("fidelity", fidelity, resolve_fidelity), strict=True))
+    job = Job(controller, rigs, controller_overrides)
+    outcomes = run_jobs([job], control_hz=control_hz, batch_size=size)[0]
+    if errors == "raise":
+        for outcome in outcomes:
+            if isinstance(outcome, Exception):
+                raise outcome
+    return outcomes  # type: ignore[return-value]  (Traces, or exceptions on request)

@@ -40,15 +40,16 @@ CASES_FILE = "cases.jsonl"
 
 #: The eval modules whose code a case's numbers depend on (besides pam_gym and
 #: pam_gym.controllers).
-_CASE_CODE = ("runner.py", "suite.py", "metrics.py", "experiments.py", "cases.py",
-              "studies.py")
+_CASE_CODE = ("runner.py", "batched.py", "suite.py", "metrics.py", "experiments.py",
+              "cases.py", "studies.py")
 
 
 def code_fingerprint() -> str:
     """16 hex digits of the SHA-256 of the source that computes a case: the packages
     ``pam_gym`` and ``pam_gym.controllers`` and the eval modules of a case (runner,
-    suite, metrics, experiments, cases, studies). Files are named by import path, so the
-    fingerprint is the same for an editable and a wheel install of the same source."""
+    batched, suite, metrics, experiments, cases, studies). Files are named by import
+    path, so the fingerprint is the same for an editable and a wheel install of the same
+    source."""
     import pam_gym
     from pam_gym import controllers
     from pam_gym import eval as harness

@@ -1,13 +1,19 @@
 """The suite: every controller x experiment x seed, scored into one tidy frame.
 
-:func:`run_suite` runs :func:`pam_gym.eval.runner.run_episode`'s loop for each combination,
-scores each run (:func:`score`, :mod:`pam_gym.eval.metrics`) into one row and never lets one
-failure lose the others; :func:`evaluate` is ``run_suite(...).frame``. Several seeds are
-summarised by their mean and sample standard deviation (ddof = 1, :func:`summarize`).
+:func:`run_suite` runs every combination, scores each run (:func:`score`,
+:mod:`pam_gym.eval.metrics`) into one row and never lets one failure lose the others;
+:func:`evaluate` is ``run_suite(...).frame``. The runs go through the batched engine
+(:func:`pam_gym.eval.batched.run_jobs`): the rigs of all experiments and seeds of the
+batched controllers share native vector envs of up to ``batch_size`` rigs, one
+``act_batch`` per controller per control step, and each run's trace is bit for bit the
+one :func:`pam_gym.eval.runner.run_episode` gives (a controller that is not batched runs
+through ``run_episode`` itself). Several seeds are summarised by their mean and sample
+standard deviation (ddof = 1, :func:`summarize`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -20,7 +26,7 @@ import pandas as pd
 
 from pam_gym.eval import metrics
 from pam_gym.eval.experiments import EXPERIMENT_IDS, Experiment, get_experiment
-from pam_gym.eval.runner import Trace, controller_label, make_controller, make_env, run_loop
+from pam_gym.eval.runner import Trace, controller_label, make_env
 from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.params import PAMParams, resolve_params
 
@@ -193,13 +199,16 @@ def run_suite(
     keep_traces: bool = True,
     progress: bool | None = None,
     on_failure: Callable[[str], None] | None = None,
+    batch_size: int | None = None,
 ) -> SuiteResult:
     """Run every controller x experiment x seed and score each run.
 
     A failure (an exception while making the controller or the env, in ``act`` or in
     ``step``, or an early termination) gives a row with ``status = "failed"``, the
     one-line message in ``error`` and NaN metrics, and a one-line warning; the other
-    runs go on. Ctrl-C stops the suite and returns what is done (``interrupted``).
+    runs go on. Rows and warnings come in the order controller within experiment, seed
+    within controller. Ctrl-C stops the suite and returns the rows of the batches that
+    finished (``interrupted``).
 
     :param controllers: names in ``controllers.available()``, ``(label, factory)``
         pairs, or controller instances
@@ -216,12 +225,17 @@ def run_suite(
     :param progress: show a tqdm bar on stderr; None: only on a terminal
     :param on_failure: called with the one-line warning of each failure; default
         ``warnings.warn``
+    :param batch_size: rigs per vector env (None:
+        :data:`pam_gym.eval.batched.DEFAULT_BATCH_SIZE`); the results do not depend on it
     :raises ValueError: bad arguments, before anything runs (:func:`validate`)
     """
     from tqdm.auto import tqdm
 
+    from pam_gym.eval.batched import DEFAULT_BATCH_SIZE, Job, Rig, check_batch_size, run_jobs
+
     ctrl_list, exps, p = validate(controllers, experiments, seeds, fidelity, params,
                                   control_hz)
+    size = check_batch_size(DEFAULT_BATCH_SIZE if batch_size is None else batch_size)
     overrides = dict(controller_overrides or {})
     seed_list = [int(seed_start) + i for i in range(int(seeds))]
     fid_label = fidelity if isinstance(fidelity, str) else "custom"
@@ -241,46 +255,54 @@ def run_suite(
     sim_s = 0.0
     interrupted = False
     start = time.perf_counter()
+    env_errors: dict[str, str] = {}
+    for exp in exps:  # a setting the env refuses fails every run of the experiment
+        try:
+            make_env(exp, fidelity, params, control_hz).close()
+        except Exception as err:  # noqa: BLE001  (reported, not lost)
+            env_errors[exp.id] = f"building the env failed: {_one_line(err)}"
+    lab = resolve_fidelity(fidelity)
+    runnable = [e for e in exps if e.id not in env_errors]
+    jobs = [Job(spec, tuple(Rig(e, seed, p, lab) for e in runnable for seed in seed_list),
+                overrides.get(controller_label(spec))) for spec in ctrl_list]
+    outcomes: list[list[Any]] | None = None
     try:
-        for exp in exps:
-            env, env_error = None, None
-            try:
-                env = make_env(exp, fidelity, params, control_hz)
-            except Exception as err:  # noqa: BLE001  (reported, not lost)
-                env_error = f"building the env failed: {_one_line(err)}"
-            try:
-                for spec in ctrl_list:
-                    label = controller_label(spec)
-                    for seed in seed_list:
-                        bar.set_postfix_str(f"{label} {exp.id} seed {seed}", refresh=False)
-                        row: dict[str, Any] = {"controller": label, "experiment": exp.id,
-                                               "seed": seed, "status": "ok", "error": ""}
-                        row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
-                        row["sim_time_s"] = math.nan
-                        try:
-                            if env_error is not None:
-                                raise RuntimeError(env_error)
-                            ctrl = make_controller(spec, overrides.get(label))
-                            trace = run_loop(env, ctrl, label, exp, seed)
-                            row.update(score(trace, exp, p))
-                            row["sim_time_s"] = trace.duration_s
-                            sim_s += trace.duration_s
-                            if keep_traces and seed == seed_list[0]:
-                                traces[(label, exp.id)] = trace
-                        except Exception as err:  # noqa: BLE001  (reported, not lost)
-                            msg = env_error or _one_line(err)
-                            row["status"], row["error"] = "failed", msg
-                            warn(f"{label} on {exp.id} (seed {seed}) failed: {msg}")
-                        row.update(common)
-                        rows.append(row)
-                        bar.update(exp.duration_s)
-            finally:
-                if env is not None:
-                    env.close()
-    except KeyboardInterrupt:
+        bar.set_postfix_str(", ".join(controller_label(c) for c in ctrl_list), refresh=False)
+        outcomes = run_jobs(jobs, control_hz=control_hz, batch_size=size,
+                            on_progress=bar.update)
+    except KeyboardInterrupt as stop:
         interrupted = True
+        outcomes = getattr(stop, "results", None)  # the batches that finished
     finally:
         bar.close()
+    if outcomes is not None:
+        for exp in exps:
+            for c, spec in enumerate(ctrl_list):
+                label = controller_label(spec)
+                for s, seed in enumerate(seed_list):
+                    row: dict[str, Any] = {"controller": label, "experiment": exp.id,
+                                           "seed": seed, "status": "ok", "error": ""}
+                    row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
+                    row["sim_time_s"] = math.nan
+                    if exp.id in env_errors:
+                        outcome: Any = None
+                        msg = env_errors[exp.id]
+                    else:
+                        outcome = outcomes[c][runnable.index(exp) * len(seed_list) + s]
+                        if outcome is None:  # not run: interrupted
+                            continue
+                        msg = _one_line(outcome) if isinstance(outcome, Exception) else ""
+                    if msg:
+                        row["status"], row["error"] = "failed", msg
+                        warn(f"{label} on {exp.id} (seed {seed}) failed: {msg}")
+                    else:
+                        row.update(score(outcome, exp, p))
+                        row["sim_time_s"] = outcome.duration_s
+                        sim_s += outcome.duration_s
+                        if keep_traces and s == 0:
+                            traces[(label, exp.id)] = _own_copy(outcome)
+                    row.update(common)
+                    rows.append(row)
     wall_s = time.perf_counter() - start
     frame = pd.DataFrame(rows, columns=list(COLUMNS))
     frame["seed"] = frame["seed"].astype("int64")
@@ -294,6 +316,13 @@ def run_suite(
         "controller_overrides": overrides,
     }
     return SuiteResult(frame, traces, settings, wall_s, sim_s, interrupted)
+
+
+def _own_copy(trace: Trace) -> Trace:
+    """The trace with arrays of its own (a batch's traces share one block of memory)."""
+    return dataclasses.replace(trace, **{f.name: getattr(trace, f.name).copy()
+                                         for f in dataclasses.fields(trace)
+                                         if isinstance(getattr(trace, f.name), np.ndarray)})
 
 
 def evaluate(

@@ -6,9 +6,18 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 
+from pam_gym import controllers
+from pam_gym.controllers.base import NonFiniteCommandError
+from pam_gym.errors import SimulationError
+from pam_gym.eval import batched
+from pam_gym.eval.experiments import get_experiment as get
+from pam_gym.eval.runner import EpisodeTerminatedError, run_episode, run_episodes
+from pam_gym.extras import is_installed
 from pam_gym.lab import LabConfig
+from pam_gym.observation import OBS_P_MEAS
 from pam_gym.params import preset
 from pam_gym.vector_env import PAMTrackVectorEnv
 
@@ -44,3 +53,238 @@ def test_per_env_plants_of_the_wrong_count_or_an_impossible_one_are_refused() ->
         PAMTrackVectorEnv(2, fidelity=LABS)
     with pytest.raises(ValueError, match=r"env 1: parameter M = -1.0 must be finite and > 0"):
         PAMTrackVectorEnv(2, params=[preset(), {"M": -1.0}])
+
+
+# --- run_episodes: bit for bit the scalar loop -----------------------------------------------
+
+FIELDS = ("t", "x", "x_ref", "x_meas", "voltage", "pressure", "x_dot")
+BUILT_IN = ["pismc", "pismc_unsquared", "smc", "pid", "ppo", "sac", "td3"]
+# four rigs: seeds and plants mixed; the valve range differs for one (its own lane)
+SEEDS = [0, 3, 3, 11]
+RIG_PLANTS = [preset(), preset().replace(M=0.9), preset().replace(k=8000.0),
+              preset().replace(u_max=2.0)]
+RIG_LABS = [LabConfig.lab(), LabConfig.lab(), LabConfig.ideal(), "lab"]
+
+
+def assert_same_trace(got, want) -> None:
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(got, f), getattr(want, f), err_msg=f)
+    assert (got.controller, got.experiment, got.seed, got.dt_s) == (
+        want.controller, want.experiment, want.seed, want.dt_s)
+
+
+def _scalar(ctrl, experiment, i, **kw):
+    return run_episode(ctrl, experiment, SEEDS[i], params=RIG_PLANTS[i],
+                       fidelity=RIG_LABS[i], **kw)
+
+
+@pytest.mark.parametrize("name", BUILT_IN)
+def test_every_built_in_controller_gives_each_rig_the_scalar_trace_bit_for_bit(name) -> None:
+    if name in ("ppo", "sac", "td3") and not is_installed("rl"):
+        pytest.skip("the policy controllers need the rl extra")
+    assert controllers.is_batched(controllers.make(name))
+    for experiment in ("step", "sine_1hz"):
+        traces = run_episodes(name, experiment, seeds=SEEDS, plants=RIG_PLANTS,
+                              fidelity=RIG_LABS, batch_size=2)
+        assert len(traces) == 4
+        for i, trace in enumerate(traces):
+            assert_same_trace(trace, _scalar(name, experiment, i))
+
+
+def test_the_batch_size_does_not_change_a_trace() -> None:
+    one = run_episodes("pid", "step", seeds=[4, 5, 6], batch_size=1)
+    three = run_episodes("pid", "step", seeds=range(4, 7))
+    for a, b in zip(one, three, strict=True):
+        assert_same_trace(a, b)
+
+
+def test_single_values_broadcast_and_bad_arguments_are_refused_before_running() -> None:
+    traces = run_episodes("pid", "step", seeds=[1, 2], plants={"M": 0.9}, fidelity="ideal")
+    assert [t.seed for t in traces] == [1, 2]
+    assert_same_trace(traces[1], run_episode("pid", "step", 2, params={"M": 0.9},
+                                             fidelity="ideal"))
+    with pytest.raises(ValueError, match="different numbers of rigs .*seeds: 2, plants: 3"):
+        run_episodes("pid", "step", seeds=[1, 2], plants=RIG_PLANTS[:3])
+    with pytest.raises(ValueError, match=r"plants\[1\]: .*M = -1.0 must be finite"):
+        run_episodes("pid", "step", seeds=[1, 2], plants=[{}, {"M": -1.0}])
+    with pytest.raises(TypeError, match=r"seeds\[0\]: seed = 1.5"):
+        run_episodes("pid", "step", seeds=[1.5])
+    with pytest.raises(ValueError, match="batch_size = 0 must be an integer >= 1"):
+        run_episodes("pid", "step", batch_size=0)
+    with pytest.raises(ValueError, match="errors = 'ignore' must be 'raise' or 'return'"):
+        run_episodes("pid", "step", errors="ignore")
+    with pytest.raises(ValueError, match="unknown experiment"):
+        run_episodes("pid", "sine_2hz")
+    with pytest.raises(ValueError, match=r"control_hz = 0 must be a number in \(0, 10000\]"):
+        run_episodes("pid", "step", control_hz=0)
+
+
+# --- failures stay with their rig ------------------------------------------------------------
+class _Hold:
+    """Protocol-only (not batched): a constant command."""
+
+    name = "hold_test"
+
+    def reset(self, **kw):
+        pass
+
+    def act(self, obs):
+        return np.full(1, 0.3, np.float32)
+
+
+class _BatchHold(_Hold):
+    """Batched: a constant command; NaN (a NonFiniteCommandError) for a rig whose
+    measured gauge pressure passes ``limit``; a RuntimeError at step ``boom``."""
+
+    name = "batch_hold_test"
+
+    def __init__(self, level=0.3, limit=np.inf, boom=None):
+        self.level, self.limit, self.boom = level, limit, boom
+
+    def reset_batch(self, n, **kw):
+        self.n, self.k = n, 0
+
+    def reset(self, **kw):
+        self.reset_batch(1, **kw)
+
+    def act_batch(self, obs):
+        self.k += 1
+        if self.k == self.boom:
+            raise RuntimeError(f"controller bug at step {self.k}")
+        out = np.full((self.n, 1), self.level, np.float32)
+        bad = np.flatnonzero(obs[:, OBS_P_MEAS] > self.limit)
+        if bad.size:
+            out[bad] = np.nan
+            raise NonFiniteCommandError(f"NaN for rig {bad[0]} of {self.n}", bad, out)
+        return out
+
+    def act(self, obs):
+        return self.act_batch(obs[None])[0]
+
+
+SOFT = preset().replace(k=2000.0, Ps=600e3)  # full fill drives it past 60 mm
+
+
+def _outcomes(ctrl, plants, experiment="step", **kw):
+    return run_episodes(ctrl, experiment, seeds=list(range(len(plants))), plants=plants,
+                        fidelity="ideal", errors="return", **kw)
+
+
+def _same_outcome(got, ctrl, seed, plant, experiment="step") -> None:
+    try:
+        want = run_episode(ctrl, experiment, seed, params=plant, fidelity="ideal")
+    except Exception as err:  # noqa: BLE001
+        assert type(got) is type(err) and str(got) == str(err)
+    else:
+        assert_same_trace(got, want)
+
+
+def test_a_rig_driven_out_of_its_range_terminates_alone() -> None:
+    full = ("full", lambda: _BatchHold(level=1.0))
+    plants = [preset(), SOFT, preset().replace(M=0.9)]
+    got = _outcomes(full, plants)
+    assert isinstance(got[1], EpisodeTerminatedError)
+    assert "left its physical range" in str(got[1])
+    for i, plant in enumerate(plants):
+        _same_outcome(got[i], full, i, plant)
+    with pytest.raises(EpisodeTerminatedError, match="left its physical range"):
+        run_episodes(full, "step", seeds=[0, 1], plants=plants[:2], fidelity="ideal")
+
+
+def test_a_non_finite_command_fails_its_rig_and_the_others_go_on() -> None:
+    ctrl = ("nan", lambda: _BatchHold(limit=1.2))  # p_meas: gauge pressure / 340 kPa
+    plants = [preset(), preset().replace(Ps=600e3), preset().replace(Ps=300e3)]
+    got = _outcomes(ctrl, plants)
+    assert isinstance(got[1], NonFiniteCommandError)
+    assert str(got[1]).startswith("NaN for rig 0 of 1")  # the message of the rig alone
+    assert not isinstance(got[0], Exception) and not isinstance(got[2], Exception)
+    for i, plant in enumerate(plants):
+        _same_outcome(got[i], ctrl, i, plant)
+
+
+def test_a_controller_that_raises_fails_its_own_rigs_only() -> None:
+    boom = ("boom", lambda: _BatchHold(boom=50))
+    jobs = [batched.Job(boom, tuple(batched.Rig(get(e), 0, preset(), LabConfig.ideal())
+                                    for e in ("step", "sine_1hz"))),
+            batched.Job("pid", (batched.Rig(get("step"), 1, preset(), LabConfig.ideal()),))]
+    got = batched.run_jobs(jobs, batch_size=8)  # all three rigs share one vector env
+    for outcome in got[0]:
+        assert isinstance(outcome, RuntimeError)
+        assert str(outcome) == "controller bug at step 50"
+    assert_same_trace(got[1][0], run_episode("pid", "step", 1, fidelity="ideal"))
+
+
+def test_a_simulation_error_in_the_batch_gives_every_rig_its_scalar_outcome(
+        monkeypatch) -> None:
+    calls = []
+    original = PAMTrackVectorEnv.step
+
+    def failing(self, actions):
+        calls.append(1)
+        if len(calls) == 100:
+            raise SimulationError("the plant's integration became non-finite in env 1")
+        return original(self, actions)
+
+    monkeypatch.setattr(PAMTrackVectorEnv, "step", failing)
+    got = _outcomes("pid", [preset(), preset().replace(M=0.9)])
+    monkeypatch.undo()
+    assert len(calls) == 100  # the batch stopped there; the rigs ran alone
+    for i, plant in enumerate([preset(), preset().replace(M=0.9)]):
+        _same_outcome(got[i], "pid", i, plant)
+
+
+def test_a_controller_that_is_not_batched_runs_rig_by_rig() -> None:
+    hold = ("hold", _Hold)
+    got = _outcomes(hold, [preset(), SOFT])
+    _same_outcome(got[0], hold, 0, preset())
+    assert isinstance(got[1], EpisodeTerminatedError)
+    instance = _Hold()  # one instance, reset for each rig
+    for trace in run_episodes(instance, "step", seeds=[0, 1], fidelity="ideal"):
+        assert trace.controller == "hold_test"
+
+
+# --- the suite and the studies do not depend on the batch size ----------------------------
+def test_the_suite_gives_the_same_frame_whatever_the_batch_size() -> None:
+    from pam_gym.eval.suite import run_suite
+
+    kw = {"experiments": ["step", "sine_1hz"], "seeds": 2, "progress": False,
+          "on_failure": lambda msg: None}
+    ctrls = ["pismc", "pid", ("hold", _Hold), ("boom", lambda: _BatchHold(boom=50))]
+    one = run_suite(ctrls, batch_size=1, **kw)
+    many = run_suite(ctrls, **kw)  # every batched rig in one vector env
+    pd.testing.assert_frame_equal(one.frame, many.frame, check_exact=True)
+    boom = many.frame[many.frame["controller"] == "boom"]
+    assert (boom["error"] == "RuntimeError: controller bug at step 50").all()
+    assert_same_trace(many.traces[("pid", "sine_1hz")], run_episode("pid", "sine_1hz", 0))
+
+
+@pytest.fixture()
+def boom_controller():
+    controllers.register("boom_test", override=True)(lambda: _BatchHold(boom=50))
+    yield
+    controllers.unregister("boom_test")
+
+
+def test_a_studys_cases_csv_is_the_same_with_batches_of_one_and_of_many(
+        boom_controller, tmp_path) -> None:
+    import csv
+
+    from pam_gym.eval import robustness as rb
+    from pam_gym.eval.robustness_report import write_outputs
+    from pam_gym.eval.studies import monte_carlo
+
+    def cases_csv(batch_size: int) -> list[dict[str, str]]:
+        study = monte_carlo(["pid", "boom_test"], 3, experiments=["step"])
+        result = rb.run_study(study, tmp_path / str(batch_size), workers=1,
+                              batch_size=batch_size)
+        write_outputs(result, plots=False)
+        with open(tmp_path / str(batch_size) / "cases.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        for row in rows:
+            del row["wall_s"]  # the one column that varies between identical runs
+        return rows
+
+    one, many = cases_csv(1), cases_csv(8)
+    assert one == many and len(one) == 8
+    assert {r["status"] for r in one if r["controller"] == "boom_test"} == {"error"}
+    assert {r["status"] for r in one if r["controller"] == "pid"} == {"ok"}

@@ -104,7 +104,8 @@ def test_a_sweep_of_the_capped_size_sets_up_in_little_cpu_and_memory(tmp_path) -
     _, peak, _ = _setup(MAX_POINTS, tmp_path / "mem", measure_memory=True)
     assert cpu < 0.5, f"{cpu:.2f} s of CPU to set up a {MAX_POINTS}-point sweep"
     assert peak < 2e6, f"{peak / 1e6:.1f} MB to set up a {MAX_POINTS}-point sweep"
-    assert ex.taken[0].point == 0 and ex.taken[0].params.M == 0.5
+    batch = ex.taken[0]  # the executor is handed batches of cases
+    assert len(batch) == 1 and batch[0].point == 0 and batch[0].params.M == 0.5
     meta = json.loads((tmp_path / "cpu" / "study.json").read_text())
     assert meta["settings"]["sweep"] == {"name": "payload_kg", "low": 0.5, "high": 1.0,
                                          "n": MAX_POINTS}  # not 10^5 values
