@@ -1,14 +1,25 @@
 """The compiled per-step kernel that ``PAM-Track-v0`` and its native vector env share.
 
-One call of :func:`step_one` is one control period of one rig: clip the action, map it
-to the valve command, integrate the plant (:func:`pam_gym.dynamics.advance`), read the
-sensors (:func:`pam_gym.sensors.measure`), evaluate the reference at the new time
-(:func:`pam_gym.references.evaluate_reference`), write the observation
+A step of one rig is three phases: :func:`_begin_step` checks and clips the action and
+holds the valve command; :func:`_integrate` integrates the plant over the control
+period (RK4, exactly :func:`pam_gym.dynamics.advance`); :func:`_end_step` advances the
+time, evaluates the reference (:func:`pam_gym.references.evaluate_segment` on the
+env's current segment, kept in its state), reads the sensors
+(:func:`pam_gym.sensors.measure`), writes the observation
 (:func:`pam_gym.observation.fill_observation`) and the reward
-(:func:`pam_gym.observation.reward`) and check the physical range. The scalar env calls
-it once per ``step``; :func:`step_batch` calls the very same function for every env of
-the vector env inside one parallel loop, so the physics, the draw order of the noise and
-the floating-point operations are the same in both, bit for bit.
+(:func:`pam_gym.observation.reward`) and checks the physical range. The scalar env's
+:func:`step_one` runs the three on one env; :func:`step_batch` runs them on the envs of
+the vector env in blocks of :data:`LANES`, integrating the envs of a block in lockstep
+so that the CPU overlaps their independent chains of arithmetic. Every env goes
+through the same operations in the same order either way, so the physics, the draw
+order of the noise and the floating-point results are the same in both, bit for bit,
+and so are they whatever the block, the neighbours or the number of threads.
+
+The kernels are compiled with numba's ``error_model="numpy"`` (a division by zero
+gives inf or NaN, which the finiteness check reports as :data:`NONFINITE`, as inside a
+parallel loop) and the loops over envs without reference counting (``_nrt=False``:
+they allocate nothing and keep no array, and counting the per-env views cost more
+than the rest of a step outside the RK4).
 
 Everything an env needs between steps lives in one float64 vector ``sim`` of length
 :data:`N_SIM` (the slot names below), so that a step passes few arrays to numba:
@@ -18,12 +29,13 @@ slots                 meaning                                                   
 ====================  ========================================================  ========
 TIME                  time of the current observation t_k = k / control_hz      s
 X, V, P, U_SPOOL      true state: contraction, rate, absolute pressure, spool   m, m/s,
-                      (``X:U_SPOOL + 1`` is the state of ``advance``)           Pa, V
+                      (``X:U_SPOOL + 1``, the state of ``advance``)             Pa, V
 X_REF                 reference x_D(t_k)                                        m
 VOLTAGE               valve command applied in the last period (after clipping) V
 REWARD                reward of the last step                                   1
 DT, H, N_SUB          control period, integration sub-step, sub-steps per period s, s, 1
 SPOOL_HALF            exp(-H / (2 tau)) of the spool lag, 0 for none            1
+SUBSTEPS              sub-steps the env integrates in this step (0: none)       1
 POS_STD, POS_Q        position noise (1 sigma) and quantum                      m
 PR_STD, PR_Q          pressure noise (1 sigma) and quantum                      Pa
 W_U, W_DU             reward weights on a^2 and (a - a_prev)^2                  1
@@ -34,6 +46,7 @@ X_MEAS_PREV           previous measured contraction (for v_meas)                
 ACTION_PREV           previous clipped action                                   1
 PRE_X ... PRE_U       state before the last step (for error messages)           as X..U
 RATE                  control rate (t_k = k / RATE exactly as documented)        Hz
+SEGMENT               the reference segment that holds TIME                     index
 ====================  ========================================================  ========
 
 What an env reports after a reset or a step is read from these slots in one place:
@@ -53,20 +66,22 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
 from pam_gym._index import PATM, PS, U_MAX
-from pam_gym.dynamics import advance, equilibrium_pressure, substeps_for
+from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.observation import fill_observation, reward
-from pam_gym.references import evaluate_reference
+from pam_gym.references import evaluate_segment, find_segment, next_segment
 from pam_gym.sensors import measure
 from pam_gym.valve import spool_decay
 
 __all__ = [
     "N_SIM",
+    "LANES",
     "NOISE_BLOCK",
     "X_MIN_M",
     "X_MAX_M",
@@ -93,7 +108,14 @@ DT, H, N_SUB, SPOOL_HALF, POS_STD, POS_Q, PR_STD, PR_Q, W_U, W_DU, N_STEPS = ran
 STEP, NOISE_I, X_MEAS_PREV, ACTION_PREV = range(19, 23)
 PRE_X, PRE_V, PRE_P, PRE_U = range(23, 27)
 RATE = 27
-N_SIM = 28
+SEGMENT = 28
+SUBSTEPS = 29
+N_SIM = 30
+
+#: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
+#: of 1, 2, 4 and 8, 4 was fastest on the project's machine (a step of 4096 envs on one
+#: thread: 341, 271, 264 and 271 ns per env-step).
+LANES = 4
 
 #: ``info`` key -> the slot of ``sim`` it reports, at reset and after every step (SI).
 INFO_SLOTS: dict[str, int] = {
@@ -192,7 +214,7 @@ def configure(
     sim[N_STEPS] = n_steps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def reset_one(sim, p, breaks, coefs, sines, noise, obs):
     """Start an episode: at rest in static equilibrium at x_D(0), spool at 0 V.
 
@@ -205,32 +227,15 @@ def reset_one(sim, p, breaks, coefs, sines, noise, obs):
     :param noise: (NOISE_BLOCK, 2) standard normals, freshly drawn.
     :param obs: (9,) float32 observation, written.
     """
-    xr, vr, ar, jr = evaluate_reference(breaks, coefs, sines, 0.0)
-    pressure = min(max(equilibrium_pressure(xr, p), p[PATM]), p[PS])  # clamp to [Patm, Ps]
-    sim[TIME] = 0.0
-    sim[X] = xr
-    sim[V] = 0.0
-    sim[P] = pressure
-    sim[U_SPOOL] = 0.0
-    sim[X_REF] = xr
-    sim[VOLTAGE] = 0.0
-    sim[REWARD] = 0.0
-    sim[STEP] = 0.0
-    xm = measure(xr, sim[POS_STD], sim[POS_Q], noise[0, 0])
-    pm = measure(pressure - p[PATM], sim[PR_STD], sim[PR_Q], noise[0, 1])
-    sim[NOISE_I] = 1.0
-    sim[X_MEAS_PREV] = xm
-    sim[ACTION_PREV] = 0.0
-    sim[PRE_X] = xr
-    sim[PRE_V] = 0.0
-    sim[PRE_P] = pressure
-    sim[PRE_U] = 0.0
-    fill_observation(obs, xm, pm, xr, vr, ar, jr, 0.0, 0.0)
+    _reset(sim, p, breaks, coefs, sines, noise, obs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_one(sim, p, breaks, coefs, sines, noise, obs, action):
     """One control period of one env (module docs); returns the status bits.
+
+    The one-env case of :func:`step_batch`: the same three phases
+    (:func:`_begin_step`, :func:`_integrate`, :func:`_end_step`) on a batch of one.
 
     :param sim: the env's vector (N_SIM,), updated in place (state, time, reward, ...).
     :param p: packed plant parameters (PAMParams.as_array()).
@@ -240,52 +245,29 @@ def step_one(sim, p, breaks, coefs, sines, noise, obs, action):
     :param action: the raw action, in [-1, 1] after clipping (dimensionless).
     :return: OR of TERMINATED, TRUNCATED, NOISE_EXHAUSTED, BAD_ACTION, NONFINITE.
     """
-    if not math.isfinite(action):
-        return BAD_ACTION
-    a = min(max(action, -1.0), 1.0)
-    u = a * p[U_MAX]  # action space [-1, 1] -> valve command +-u_max, V
-    sim[PRE_X] = sim[X]
-    sim[PRE_V] = sim[V]
-    sim[PRE_P] = sim[P]
-    sim[PRE_U] = sim[U_SPOOL]
-    sim[VOLTAGE] = u
-    ok = advance(sim[X:U_SPOOL + 1], u, sim[H], int(sim[N_SUB]), sim[SPOOL_HALF], p)
-    if not ok:
-        return NONFINITE
-    k = sim[STEP] + 1.0
-    sim[STEP] = k
-    t = k / sim[RATE]
-    sim[TIME] = t
-    xr, vr, ar, jr = evaluate_reference(breaks, coefs, sines, t)
-    x = sim[X]
-    i = int(sim[NOISE_I])
-    xm = measure(x, sim[POS_STD], sim[POS_Q], noise[i, 0])
-    pm = measure(sim[P] - p[PATM], sim[PR_STD], sim[PR_Q], noise[i, 1])
-    i += 1
-    sim[NOISE_I] = i
-    vm = (xm - sim[X_MEAS_PREV]) / sim[DT]  # backward difference of the measurement
-    sim[X_MEAS_PREV] = xm
-    fill_observation(obs, xm, pm, xr, vr, ar, jr, vm, a)
-    sim[REWARD] = reward(x, xr, a, sim[ACTION_PREV], sim[W_U], sim[W_DU])
-    sim[ACTION_PREV] = a
-    sim[X_REF] = xr
-    status = 0
-    if x < X_MIN_M or x > X_MAX_M:
-        status |= TERMINATED
-    if k >= sim[N_STEPS]:
-        status |= TRUNCATED
-    if i >= noise.shape[0]:
-        status |= NOISE_EXHAUSTED
-    return status
+    return _step_one(sim, p, breaks, coefs, sines, noise, obs, action, np.empty((_N_SCRATCH, 1)))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _step_one(sim, p, breaks, coefs, sines, noise, obs, action, w):
+    status = _begin_step(sim, p, action)
+    if status:
+        return status
+    _integrate(sim.reshape((1, N_SIM)), p.reshape((1, p.shape[0])), 0, 1, w)
+    return _end_step(sim, p, breaks, coefs, sines, noise, obs, action)
+
+
 def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
-               terminated, truncated, status):
-    """:func:`step_one` (or :func:`reset_one` for envs that ended) for every env, in parallel.
+               terminated, truncated, status, threads=1, numba_threads=None):
+    """:func:`step_one` (or :func:`reset_one` for envs that ended) for every env.
 
     NEXT_STEP autoreset: an env whose ``done`` flag is set on entry is reset instead of
-    stepped (its new episode must already be configured) and reports reward 0.
+    stepped (its new episode must already be configured) and reports reward 0. The envs
+    are taken in blocks of :data:`LANES`, integrated in lockstep (:func:`_integrate`);
+    ``threads`` > 1 spreads the blocks over that many numba threads (at most
+    ``numba.config.NUMBA_NUM_THREADS``), 1 runs them in the calling thread. Each env's
+    numbers are the same bit for bit whatever ``threads`` and whatever its neighbours:
+    every env is computed by its own operations in a fixed order.
 
     :param sims: (n, N_SIM) env vectors. :param params: (n, n_params) packed plants.
     :param breaks: (n, B) padded breaks. :param coefs: (n, K, 8) padded coefficients.
@@ -298,30 +280,271 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
         (t, x, x_dot, pressure, x_ref, voltage, reward). :param terminated, truncated:
         (n,) bool, written.
     :param status: (n,) int64, written: each env's status bits (0 for a reset).
+    :param threads: numba threads to use, >= 1.
+    :param numba_threads: ``numba.get_num_threads()`` of the calling thread if the caller
+        knows it (None: looked up); numba is set to ``threads`` for this call if it differs.
     :return: (envs whose status has a bit of NEEDS_HANDLING, envs done).
+    """
+    args = (sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
+            terminated, truncated, status)
+    if threads <= 1:
+        return _step_serial(*args)
+    before = numba.get_num_threads() if numba_threads is None else numba_threads
+    if threads == before:  # the calling thread's setting, kept for later calls
+        return _step_parallel(threads, *args)
+    numba.set_num_threads(threads)
+    try:
+        return _step_parallel(threads, *args)
+    finally:
+        numba.set_num_threads(before)
+
+
+# --- the three phases of a step, and the drivers --------------------------------------
+@njit(cache=True, inline="always")
+def _reset(sim, p, breaks, coefs, sines, noise, obs):
+    k = find_segment(breaks, 0.0)
+    xr, vr, ar, jr = evaluate_segment(breaks, coefs, sines, k, 0.0)
+    pressure = min(max(equilibrium_pressure(xr, p), p[PATM]), p[PS])  # clamp to [Patm, Ps]
+    sim[TIME] = 0.0
+    sim[X] = xr
+    sim[V] = 0.0
+    sim[P] = pressure
+    sim[U_SPOOL] = 0.0
+    sim[X_REF] = xr
+    sim[VOLTAGE] = 0.0
+    sim[REWARD] = 0.0
+    sim[STEP] = 0.0
+    sim[SEGMENT] = k
+    sim[SUBSTEPS] = 0.0  # nothing to integrate in this call
+    xm = measure(xr, sim[POS_STD], sim[POS_Q], noise[0, 0])
+    pm = measure(pressure - p[PATM], sim[PR_STD], sim[PR_Q], noise[0, 1])
+    sim[NOISE_I] = 1.0
+    sim[X_MEAS_PREV] = xm
+    sim[ACTION_PREV] = 0.0
+    sim[PRE_X] = xr
+    sim[PRE_V] = 0.0
+    sim[PRE_P] = pressure
+    sim[PRE_U] = 0.0
+    fill_observation(obs, xm, pm, xr, vr, ar, jr, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _begin_step(sim, p, action):
+    """Phase 1 of a step: check and clip the action, hold the valve command; 0 or BAD_ACTION.
+
+    Sets SUBSTEPS to the sub-steps :func:`_integrate` takes for this env (0: none).
+    """
+    if not math.isfinite(action):
+        sim[SUBSTEPS] = 0.0
+        return BAD_ACTION
+    a = min(max(action, -1.0), 1.0)
+    u = a * p[U_MAX]  # action space [-1, 1] -> valve command +-u_max, V
+    sim[PRE_X] = sim[X]
+    sim[PRE_V] = sim[V]
+    sim[PRE_P] = sim[P]
+    sim[PRE_U] = sim[U_SPOOL]
+    sim[VOLTAGE] = u
+    if sim[SPOOL_HALF] == 0.0:
+        sim[U_SPOOL] = u  # no lag: the spool is the command (as in advance())
+    sim[SUBSTEPS] = sim[N_SUB]
+    return 0
+
+
+# Rows of the integrator's scratch array (one column per env of a block).
+_SX, _SV, _SP, _SU, _SCMD, _SH, _SHALF, _SN, _S1, _S2, _S3 = 0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14
+_N_SCRATCH = 17
+
+
+@njit(cache=True, inline="always")
+def _integrate(sims, params, e0, e1, w):
+    """Phase 2: ``advance`` the plant of envs e0 .. e1 - 1 over one period, in lockstep.
+
+    Each env takes its SUBSTEPS RK4 sub-steps of H seconds with its command VOLTAGE held
+    and its spool lag SPOOL_HALF, exactly the operations of
+    :func:`pam_gym.dynamics.advance` in the same order (``accel_bias`` = 0; a test holds
+    them equal bit for bit). Stage s of every env is computed before stage s + 1 of
+    any: the envs are independent, so the CPU overlaps their long chains of divisions,
+    roots and powers, which one env's RK4 must wait through one after the other. The
+    state and the stage slopes live in ``w`` (_N_SCRATCH, >= e1 - e0), one column per env.
+    """
+    m = e1 - e0
+    n_max = 0
+    for j in range(m):
+        sim = sims[e0 + j]
+        w[_SX, j] = sim[X]
+        w[_SV, j] = sim[V]
+        w[_SP, j] = sim[P]
+        w[_SU, j] = sim[U_SPOOL]
+        w[_SCMD, j] = sim[VOLTAGE]
+        w[_SH, j] = sim[H]
+        w[_SHALF, j] = sim[SPOOL_HALF]
+        w[_SN, j] = sim[SUBSTEPS]
+        n_max = max(n_max, int(sim[SUBSTEPS]))
+    for step in range(n_max):
+        for j in range(m):  # k1 at the start of the sub-step
+            if step < w[_SN, j]:
+                dx, dv, dp = derivative(w[_SX, j], w[_SV, j], w[_SP, j], w[_SU, j], params[e0 + j])
+                w[_S1, j] = dx
+                w[_S1 + 1, j] = dv + 0.0  # advance()'s accel_bias = 0
+                w[_S1 + 2, j] = dp
+        for j in range(m):  # k2 at the mid-point, from k1
+            if step < w[_SN, j]:
+                h = w[_SH, j]
+                u = w[_SCMD, j]
+                um = u + (w[_SU, j] - u) * w[_SHALF, j]
+                dx, dv, dp = derivative(w[_SX, j] + 0.5 * h * w[_S1, j],
+                                        w[_SV, j] + 0.5 * h * w[_S1 + 1, j],
+                                        w[_SP, j] + 0.5 * h * w[_S1 + 2, j], um, params[e0 + j])
+                w[_S2, j] = dx
+                w[_S2 + 1, j] = dv + 0.0
+                w[_S2 + 2, j] = dp
+        for j in range(m):  # k3 at the mid-point, from k2
+            if step < w[_SN, j]:
+                h = w[_SH, j]
+                u = w[_SCMD, j]
+                um = u + (w[_SU, j] - u) * w[_SHALF, j]
+                dx, dv, dp = derivative(w[_SX, j] + 0.5 * h * w[_S2, j],
+                                        w[_SV, j] + 0.5 * h * w[_S2 + 1, j],
+                                        w[_SP, j] + 0.5 * h * w[_S2 + 2, j], um, params[e0 + j])
+                w[_S3, j] = dx
+                w[_S3 + 1, j] = dv + 0.0
+                w[_S3 + 2, j] = dp
+        for j in range(m):  # k4 at the end, from k3; then the RK4 update
+            if step < w[_SN, j]:
+                p = params[e0 + j]
+                h = w[_SH, j]
+                u = w[_SCMD, j]
+                half = w[_SHALF, j]
+                ub = u + (w[_SU, j] - u) * (half * half)
+                k4x, k4v, k4p = derivative(w[_SX, j] + h * w[_S3, j], w[_SV, j] + h * w[_S3 + 1, j],
+                                           w[_SP, j] + h * w[_S3 + 2, j], ub, p)
+                k4v += 0.0
+                sixth = h / 6.0
+                w[_SX, j] = w[_SX, j] + sixth * (w[_S1, j] + 2.0 * w[_S2, j]
+                                                 + 2.0 * w[_S3, j] + k4x)
+                w[_SV, j] = w[_SV, j] + sixth * (w[_S1 + 1, j] + 2.0 * w[_S2 + 1, j]
+                                                 + 2.0 * w[_S3 + 1, j] + k4v)
+                pr = w[_SP, j] + sixth * (w[_S1 + 2, j] + 2.0 * w[_S2 + 2, j]
+                                          + 2.0 * w[_S3 + 2, j] + k4p)
+                w[_SP, j] = min(max(pr, p[PATM]), p[PS])  # the valve can do neither
+                w[_SU, j] = ub
+    for j in range(m):
+        sim = sims[e0 + j]
+        if w[_SN, j] > 0.0:
+            sim[X] = w[_SX, j]
+            sim[V] = w[_SV, j]
+            sim[P] = w[_SP, j]
+            sim[U_SPOOL] = w[_SU, j]
+
+
+@njit(cache=True, inline="always")
+def _end_step(sim, p, breaks, coefs, sines, noise, obs, action):
+    """Phase 3: time, reference, sensors, observation, reward and status of one env.
+
+    Everything is read before anything is written, which lets the compiler keep the
+    values in registers (it cannot tell that ``sim`` and the other arrays are distinct).
+    """
+    x = sim[X]
+    pressure = sim[P]
+    if not (math.isfinite(x) and math.isfinite(sim[V]) and math.isfinite(pressure)):
+        return NONFINITE
+    a = min(max(action, -1.0), 1.0)
+    k = sim[STEP] + 1.0
+    t = k / sim[RATE]
+    seg = next_segment(breaks, int(sim[SEGMENT]), t)
+    xr, vr, ar, jr = evaluate_segment(breaks, coefs, sines, seg, t)
+    i = int(sim[NOISE_I])
+    xm = measure(x, sim[POS_STD], sim[POS_Q], noise[i, 0])
+    pm = measure(pressure - p[PATM], sim[PR_STD], sim[PR_Q], noise[i, 1])
+    vm = (xm - sim[X_MEAS_PREV]) / sim[DT]  # backward difference of the measurement
+    rew = reward(x, xr, a, sim[ACTION_PREV], sim[W_U], sim[W_DU])
+    status = 0
+    if x < X_MIN_M or x > X_MAX_M:
+        status |= TERMINATED
+    if k >= sim[N_STEPS]:
+        status |= TRUNCATED
+    i += 1
+    if i >= noise.shape[0]:
+        status |= NOISE_EXHAUSTED
+    sim[STEP] = k
+    sim[TIME] = t
+    sim[SEGMENT] = seg
+    sim[NOISE_I] = i
+    sim[X_MEAS_PREV] = xm
+    sim[REWARD] = rew
+    sim[ACTION_PREV] = a
+    sim[X_REF] = xr
+    fill_observation(obs, xm, pm, xr, vr, ar, jr, vm, a)
+    return status
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _step_range(e0, e1, sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done,
+                out, terminated, truncated, status, w):
+    """Envs e0 .. e1 - 1 of :func:`step_batch`, :data:`LANES` at a time; returns
+    (flagged, done) among them. ``w`` is the integrator's scratch (_N_SCRATCH, LANES).
+
+    Compiled without numba's reference counting (``_nrt=False``): it allocates nothing
+    and keeps no array, and the per-env views it takes would otherwise each cost an
+    atomic increment and decrement, more than half of this loop's time outside the RK4.
     """
     n_flag = 0
     n_done = 0
-    for i in prange(sims.shape[0]):
-        sim = sims[i]
-        b = breaks[i][: sizes[i, 0]]
-        c = coefs[i][: sizes[i, 1]]
-        s = sines[i][: sizes[i, 2]]
-        st = 0
-        if done[i]:
-            reset_one(sim, params[i], b, c, s, noise[i], obs[i])
-        else:
-            st = step_one(sim, params[i], b, c, s, noise[i], obs[i], actions[i])
-        status[i] = st
-        for r in range(_REPORT_SLOTS.shape[0]):
-            out[r, i] = sim[_REPORT_SLOTS[r]]
-        term = (st & TERMINATED) != 0
-        trunc = (st & TRUNCATED) != 0
-        terminated[i] = term
-        truncated[i] = trunc
-        done[i] = term or trunc
-        if st & NEEDS_HANDLING:
-            n_flag += 1
-        if term or trunc:
-            n_done += 1
+    for b0 in range(e0, e1, LANES):
+        b1 = min(b0 + LANES, e1)
+        for e in range(b0, b1):
+            sim = sims[e]
+            if done[e]:
+                _reset(sim, params[e], breaks[e][: sizes[e, 0]], coefs[e][: sizes[e, 1]],
+                       sines[e][: sizes[e, 2]], noise[e], obs[e])
+                status[e] = 0
+            else:
+                status[e] = _begin_step(sim, params[e], actions[e])
+        _integrate(sims, params, b0, b1, w)
+        for e in range(b0, b1):
+            sim = sims[e]
+            if sim[SUBSTEPS] > 0.0:  # stepped: finish the step
+                status[e] = _end_step(sim, params[e], breaks[e][: sizes[e, 0]],
+                                      coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]],
+                                      noise[e], obs[e], actions[e])
+            st = status[e]
+            for r in range(_REPORT_SLOTS.shape[0]):
+                out[r, e] = sim[_REPORT_SLOTS[r]]
+            term = (st & TERMINATED) != 0
+            trunc = (st & TRUNCATED) != 0
+            terminated[e] = term
+            truncated[e] = trunc
+            done[e] = term or trunc
+            if st & NEEDS_HANDLING:
+                n_flag += 1
+            if term or trunc:
+                n_done += 1
+    return n_flag, n_done
+
+
+@njit(cache=True, error_model="numpy")
+def _step_serial(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
+                 terminated, truncated, status):
+    return _step_range(0, sims.shape[0], sims, params, breaks, coefs, sines, sizes, noise, obs,
+                       actions, done, out, terminated, truncated, status,
+                       np.empty((_N_SCRATCH, LANES)))
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_parallel(threads, sims, params, breaks, coefs, sines, sizes, noise, obs, actions,
+                   done, out, terminated, truncated, status):
+    # One contiguous share of whole blocks per thread (static: which thread steps which env
+    # changes nothing in the numbers).
+    n = sims.shape[0]
+    n_blocks = (n + LANES - 1) // LANES
+    n_flag = 0
+    n_done = 0
+    for c in prange(threads):
+        e0 = min(n, (c * n_blocks // threads) * LANES)
+        e1 = min(n, ((c + 1) * n_blocks // threads) * LANES)
+        f, d = _step_range(e0, e1, sims, params, breaks, coefs, sines, sizes, noise, obs,
+                           actions, done, out, terminated, truncated, status,
+                           np.empty((_N_SCRATCH, LANES)))
+        n_flag += f
+        n_done += d
     return n_flag, n_done

@@ -116,7 +116,7 @@ def decode(obs: np.ndarray) -> Measurement:
     return Measurement(*si.T)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fill_observation(out, x_meas, p_meas_gauge, x_ref, v_ref, a_ref, j_ref, v_meas, u_prev):
     """Write the scaled observation (module table) into ``out`` (float32, shape (9,)).
 
@@ -141,7 +141,7 @@ def fill_observation(out, x_meas, p_meas_gauge, x_ref, v_ref, a_ref, j_ref, v_me
             out[i] = -b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reward(x_true, x_ref, action, action_prev, w_u, w_du):
     """Per-step reward -|x - x_D| / 1 mm - w_u a^2 - w_du (a - a_prev)^2 (module docs).
 

@@ -48,6 +48,9 @@ __all__ = [
     "Reference",
     "evaluate_reference",
     "evaluate_reference_many",
+    "evaluate_segment",
+    "find_segment",
+    "next_segment",
     "hold",
     "make_reference",
     "poly7_moves",
@@ -92,28 +95,61 @@ _LIMIT_MARGIN = 0.95  # random references aim at 95 % of the speed and accelerat
 
 
 # --- the kernel -----------------------------------------------------------------------
-@njit(cache=True)
-def evaluate_reference(
-    breaks: NDArray[np.float64], coefs: NDArray[np.float64], sines: NDArray[np.float64], t: float
+@njit(cache=True, inline="always")
+def find_segment(breaks: NDArray[np.float64], t: float) -> int:
+    """Index k of the segment that holds time t: the last k with ``breaks[k] <= t``.
+
+    Clipped to [0, K - 1] (K = ``breaks.size - 1`` segments), so t before the start
+    uses the first segment and t at or after the end the last one.
+
+    :param breaks: segment boundaries (K+1,), s. :param t: time, s.
+    """
+    k = np.searchsorted(breaks, t, side="right") - 1
+    return min(max(k, 0), breaks.shape[0] - 2)
+
+
+@njit(cache=True, inline="always")
+def next_segment(breaks: NDArray[np.float64], k: int, t: float) -> int:
+    """:func:`find_segment` of t, searched forward from segment k, which starts at or
+    before t (``breaks[k] <= t``, or k = 0).
+
+    A run whose time only grows (an episode) keeps its current segment and moves it on
+    with this scan, one comparison per step in the common case, instead of searching
+    every step; it returns exactly what :func:`find_segment` returns.
+
+    :param breaks: segment boundaries (K+1,), s. :param k: a segment starting at or
+        before t. :param t: time, s.
+    """
+    last = breaks.shape[0] - 2
+    while k < last and breaks[k + 1] <= t:
+        k += 1
+    return k
+
+
+@njit(cache=True, inline="always")
+def evaluate_segment(
+    breaks: NDArray[np.float64],
+    coefs: NDArray[np.float64],
+    sines: NDArray[np.float64],
+    k: int,
+    t: float,
 ) -> tuple[float, float, float, float]:
-    """Evaluate x_D and its first three derivatives at time t.
+    """x_D and its first three derivatives at time t, with the polynomial of segment k.
 
     :param breaks: segment boundaries (K+1,), s
     :param coefs: local-time polynomial coefficients (K, 8), m / s^i
     :param sines: sine terms (S, 3): amplitude m, angular frequency rad/s, phase rad
+    :param k: segment index (:func:`find_segment` of t)
     :param t: time, s
     :return: (x m, v m/s, a m/s^2, j m/s^3)
     """
-    k = np.searchsorted(breaks, t, side="right") - 1
-    k = min(max(k, 0), coefs.shape[0] - 1)
     tau = t - breaks[k]
     c = coefs[k]
-    n = c.shape[0]
     x = 0.0
     v = 0.0
     a = 0.0
     j = 0.0
-    for i in range(n - 1, -1, -1):  # Horner for p and its derivatives
+    for i in range(_N_COEFS - 1, -1, -1):  # Horner for p and its derivatives
         x = x * tau + c[i]
         if i >= 1:
             v = v * tau + i * c[i]
@@ -132,6 +168,23 @@ def evaluate_reference(
         a -= amp * w * w * sn
         j -= amp * w * w * w * cs
     return x, v, a, j
+
+
+@njit(cache=True, inline="always")
+def evaluate_reference(
+    breaks: NDArray[np.float64], coefs: NDArray[np.float64], sines: NDArray[np.float64], t: float
+) -> tuple[float, float, float, float]:
+    """Evaluate x_D and its first three derivatives at time t.
+
+    :func:`evaluate_segment` on :func:`find_segment`'s segment.
+
+    :param breaks: segment boundaries (K+1,), s
+    :param coefs: local-time polynomial coefficients (K, 8), m / s^i
+    :param sines: sine terms (S, 3): amplitude m, angular frequency rad/s, phase rad
+    :param t: time, s
+    :return: (x m, v m/s, a m/s^2, j m/s^3)
+    """
+    return evaluate_segment(breaks, coefs, sines, find_segment(breaks, t), t)
 
 
 @njit(cache=True)

@@ -11,7 +11,7 @@ from numba import njit
 __all__ = ["measure"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(true_value: float, noise_std: float, quantum: float, z: float) -> float:
     """A sensor reading: quantum * round((true + noise_std * z) / quantum).
 

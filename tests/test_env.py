@@ -445,7 +445,7 @@ def test_info_keys_are_the_documented_ones_and_read_report_follows_info_slots():
 def test_the_sim_slots_are_distinct_and_the_state_of_advance_is_contiguous():
     names = ("TIME X V P U_SPOOL X_REF VOLTAGE REWARD DT H N_SUB SPOOL_HALF POS_STD POS_Q "
              "PR_STD PR_Q W_U W_DU N_STEPS STEP NOISE_I X_MEAS_PREV ACTION_PREV PRE_X PRE_V "
-             "PRE_P PRE_U RATE").split()
+             "PRE_P PRE_U RATE SEGMENT SUBSTEPS").split()
     slots = [getattr(kernel, name) for name in names]
     assert sorted(slots) == list(range(kernel.N_SIM))
     assert [kernel.X, kernel.V, kernel.P, kernel.U_SPOOL] == list(range(kernel.X, kernel.X + 4))
