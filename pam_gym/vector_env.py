@@ -1,9 +1,9 @@
-"""The native vector env of ``PAM-Track-v0``: n rigs stepped by one parallel numba call.
+"""The native vector env of ``PAM-Track-v0``: n rigs stepped by one compiled call.
 
 ``gym.make_vec("PAM-Track-v0", num_envs=4096)`` builds :class:`PAMTrackVectorEnv`. Each
 env is exactly a :class:`pam_gym.env.PAMTrackEnv`: the same compiled kernel
-(:func:`pam_gym.kernel.step_one`, called for every env inside
-:func:`pam_gym.kernel.step_batch`), its own ``numpy.random.Generator`` drawing its
+(:func:`pam_gym.kernel.step_batch` runs the phases of :func:`pam_gym.kernel.step_one`
+for every env, on as many threads as pay: :mod:`pam_gym.threads`), its own ``numpy.random.Generator`` drawing its
 episodes in the same order (:func:`pam_gym.episode.draw_episode`), its own reference,
 plant and noise block. So env i of a vector env reset with ``seed=s`` produces bit for
 bit the observations, rewards and info of a scalar env reset with ``seed=s + i`` and
@@ -46,6 +46,7 @@ from pam_gym.randomization import DomainRandomization
 from pam_gym.references import Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
 from pam_gym.settings import TrackSettings, resolve_reference_spec, resolve_settings
+from pam_gym.threads import ThreadPolicy
 
 __all__ = ["PAMTrackVectorEnv", "MAX_RENDERED_ENVS"]
 
@@ -123,6 +124,12 @@ class PAMTrackVectorEnv(VectorEnv):
       ``reset`` changes nothing (``pam_gym.inputs`` holds the checks).
     - ``render_mode="rgb_array"``: ``render()`` returns a tuple of frames of the first
       ``MAX_RENDERED_ENVS`` envs.
+    - Threads: ``num_threads=None`` (default) chooses the thread count before every
+      step (:mod:`pam_gym.threads`): one thread below
+      ``pam_gym.threads.PARALLEL_MIN_ENVS`` envs or while other processes keep the
+      cores busy, else one per idle core. An integer fixes it (1: the calling thread
+      only). Results are the same bit for bit whatever the thread count;
+      ``last_step_threads`` is the count the last step used.
 
     Attributes per env (lists, current episode): ``references``, ``plants``, ``labs``.
     """
@@ -144,6 +151,7 @@ class PAMTrackVectorEnv(VectorEnv):
         render_mode: str | None = None,
         reward_weights: tuple[float, float] = DEFAULT_REWARD_WEIGHTS,
         random_duration_s: float = 10.0,
+        num_threads: int | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
             num_envs < 1
@@ -152,6 +160,7 @@ class PAMTrackVectorEnv(VectorEnv):
                 f"num_envs = {num_envs!r} must be an integer >= 1, e.g. num_envs=4096"
             )
         n = int(num_envs)
+        self._policy = ThreadPolicy(num_threads)
         #: The settings of each env (its plant and rig; the rest is common to all).
         self._env_settings = _settings_per_env(
             n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s
@@ -308,6 +317,11 @@ class PAMTrackVectorEnv(VectorEnv):
                 renderer.close()
             self._renderers = None
 
+    @property
+    def last_step_threads(self) -> int:
+        """Threads the last ``step`` or ``reset`` used (1 before the first)."""
+        return self._policy.last
+
     # --- internals --------------------------------------------------------------------
     def _resolve_references(self, new_ref: Any) -> list[str | Reference]:
         """The reference spec of each env for the ``reference`` reset option (checked)."""
@@ -364,6 +378,7 @@ class PAMTrackVectorEnv(VectorEnv):
         self._n_flag, self._n_done = step_batch(
             self._sims, self._params, self._breaks, self._coefs, self._sines, self._sizes,
             self._noise, obs, actions, self._done, out, terminated, truncated, self._status,
+            self._policy.threads_for(n), self._policy.numba_threads,
         )
         if self._n_flag:
             failed = np.flatnonzero(self._status & NONFINITE)
