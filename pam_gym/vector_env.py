@@ -3,12 +3,12 @@
 ``gym.make_vec("PAM-Track-v0", num_envs=4096)`` builds :class:`PAMTrackVectorEnv`. Each
 env is exactly a :class:`pam_gym.env.PAMTrackEnv`: the same compiled kernel
 (:func:`pam_gym.kernel.step_batch` runs the phases of :func:`pam_gym.kernel.step_one`
-for every env, on as many threads as pay: :mod:`pam_gym.threads`), its own ``numpy.random.Generator`` drawing its
-episodes in the same order (:func:`pam_gym.episode.draw_episode`), its own reference,
-plant and noise block. So env i of a vector env reset with ``seed=s`` produces bit for
-bit the observations, rewards and info of a scalar env reset with ``seed=s + i`` and
-given the same actions (and, after an autoreset, of that scalar env reset again without
-a seed).
+for every env, on as many threads as pay: :mod:`pam_gym.threads`), its own
+``numpy.random.Generator`` drawing its episodes in the same order
+(:func:`pam_gym.episode.draw_episode`), its own reference, plant and noise block. So
+env i of a vector env reset with ``seed=s`` produces bit for bit the observations,
+rewards and info of a scalar env reset with ``seed=s + i`` and given the same actions
+(and, after an autoreset, of that scalar env reset again without a seed).
 """
 
 from __future__ import annotations
