@@ -356,10 +356,18 @@ def _run_batch(lanes: list[_Lane], jobs: Sequence[Job], hz: float,
         actions = np.zeros((n, 1))
         credited_k = 0
         next_end = int(lengths.min())
+        live = _live(lanes)
         for k in range(1, int(lengths.max()) + 1):
-            for lane in lanes:
-                if lane.alive:
-                    _act(lane, obs, actions, state)
+            for lane, act_batch, rows, shape in live:  # the fast path of _act, inline
+                try:
+                    out = act_batch(obs[rows])
+                except Exception as err:  # noqa: BLE001  (_act decides)
+                    out = err
+                if type(out) is np.ndarray and out.shape == shape and out.dtype.kind == "f":
+                    actions[rows] = out  # a non-finite action: the env refuses it (_step)
+                else:
+                    _act(lane, out, actions, state)
+                    live = _live(lanes)
             if not state.n_running:
                 break
             try:
@@ -397,35 +405,35 @@ def _run_batch(lanes: list[_Lane], jobs: Sequence[Job], hz: float,
     return state.alone
 
 
-def _act(lane: _Lane, obs: np.ndarray, actions: np.ndarray, state: _Batch) -> None:
-    """One ``act_batch`` of a lane into its rows of ``actions`` (n, 1); rigs that fail
-    leave the batch (their action is 0 from then on: the env ignores what follows)."""
+def _live(lanes: list[_Lane]) -> list[tuple[_Lane, Any, slice, tuple[int, int]]]:
+    """The lanes still acting: (lane, its act_batch, its rows, its action shape)."""
+    return [(lane, lane.ctrl.act_batch, lane.rows, (len(lane.rigs), 1)) for lane in lanes
+            if lane.alive]
+
+
+def _act(lane: _Lane, out: Any, actions: np.ndarray, state: _Batch) -> None:
+    """A lane's ``act_batch`` gave ``out`` (or raised it) that is not a float array of
+    shape (m, 1): write its rows of ``actions`` (n, 1) as far as they are valid; the
+    rigs that failed leave the batch (their action is 0 from then on: the env ignores
+    what follows), and a lane with no rig left stops acting."""
     rows = lane.rows
-    try:
-        out = lane.ctrl.act_batch(obs[rows])
-    except NonFiniteCommandError as err:
-        m = len(lane.rigs)
-        failed = np.asarray(getattr(err, "rigs", ()), dtype=np.int64).reshape(-1)
-        out = getattr(err, "actions", None)
+    m = len(lane.rigs)
+    if isinstance(out, NonFiniteCommandError):
+        failed = np.asarray(getattr(out, "rigs", ()), dtype=np.int64).reshape(-1)
+        err, out = out, getattr(out, "actions", None)
         if not (_valid(out, m) and failed.size and 0 <= failed.min() and failed.max() < m):
-            out = None  # not what the protocol promises: the whole lane leaves
+            out = err  # not what the protocol promises: the whole lane leaves
         else:
             state.leave(lane.start + failed)
             out = np.where(np.isnan(out), 0.0, out)
-            if not state.running[rows].any():
-                lane.alive = False
-    except Exception:  # noqa: BLE001  (its rigs report it through run_episode)
-        out = None
-    if type(out) is not np.ndarray or out.dtype.kind != "f" or out.shape != (
-            len(lane.rigs), 1):
-        if _valid(out, len(lane.rigs)):
-            out = out.reshape(-1, 1)
-        else:
+    if _valid(out, m):
+        actions[rows] = out.reshape(m, 1)
+        if not state.running[rows].any():
             lane.alive = False
-            state.leave(np.arange(lane.start, lane.stop))
-            actions[rows] = 0.0
-            return
-    actions[rows] = out  # a non-finite action: the env refuses it (see _step)
+    else:  # an exception, or not an action batch: its rigs report it through run_episode
+        lane.alive = False
+        state.leave(np.arange(lane.start, lane.stop))
+        actions[rows] = 0.0
 
 
 def _step(venv: Any, actions: np.ndarray, state: _Batch) -> tuple:
