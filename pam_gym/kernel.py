@@ -96,6 +96,7 @@ __all__ = [
     "NEEDS_HANDLING",
     "configure",
     "read_report",
+    "read_batch_report",
     "simulation_error",
     "reset_one",
     "step_one",
@@ -162,6 +163,17 @@ def read_report(sim: np.ndarray) -> tuple[float, dict[str, float]]:
     s = sim[:_N_REPORTED].tolist()  # Python floats: their repr is plain "nan", "1.25"
     return s[REWARD], {"t": s[TIME], "x": s[X], "x_dot": s[V], "pressure": s[P],
                        "x_ref": s[X_REF], "voltage": s[VOLTAGE]}
+
+
+def read_batch_report(out: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``(rewards, info)`` of a batch from :func:`step_batch`'s ``out`` array.
+
+    ``info`` maps each key of :data:`INFO_KEYS` to its row of ``out`` (a view), the
+    rewards are the last row. Written out rather than looped over the table: the vector
+    env calls it on every step (a test holds it to the table).
+    """
+    return out[6], {"t": out[0], "x": out[1], "x_dot": out[2], "pressure": out[3],
+                    "x_ref": out[4], "voltage": out[5]}
 
 
 def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:

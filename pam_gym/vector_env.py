@@ -35,6 +35,7 @@ from pam_gym.kernel import (
     NONFINITE,
     REPORT_SLOTS,
     configure,
+    read_batch_report,
     read_report,
     simulation_error,
     step_batch,
@@ -385,9 +386,9 @@ class PAMTrackVectorEnv(VectorEnv):
             if failed.size:
                 self._needs_reset = True
                 raise simulation_error(self._sims[failed[0]], f" in env {failed[0]}")
-        info: dict[str, Any] = dict(zip(INFO_KEYS, out[:-1], strict=True))
+        rewards, info = read_batch_report(out)
         info.update(self._masks)
-        return obs, out[-1], terminated, truncated, info
+        return obs, rewards, terminated, truncated, info
 
     def _record_traces(self, info: dict[str, Any]) -> None:
         for i, trace in enumerate(self._traces):

@@ -116,3 +116,14 @@ def test_a_step_with_other_thread_counts_leaves_the_callers_numba_setting_alone(
         assert numba.get_num_threads() == 1
     finally:
         numba.set_num_threads(before)
+
+
+def test_the_batch_report_gives_each_info_key_its_row_of_out_and_the_rewards_last():
+    out = np.arange(len(kernel.REPORT_SLOTS) * 5, dtype=np.float64).reshape(-1, 5)
+    rewards, info = kernel.read_batch_report(out)
+    assert tuple(info) == INFO_KEYS
+    for r, key in enumerate(INFO_KEYS):
+        assert kernel.REPORT_SLOTS[r] == kernel.INFO_SLOTS[key]
+        np.testing.assert_array_equal(info[key], out[r])
+    assert kernel.REPORT_SLOTS[-1] == kernel.REWARD
+    np.testing.assert_array_equal(rewards, out[-1])
