@@ -487,6 +487,9 @@ class _Recorder:
     def __init__(self, lengths: np.ndarray) -> None:
         self.lengths = lengths
         self.block = np.empty((lengths.size, 7, int(lengths.max()) + 1))
+        # touch its pages in order now: the flushes write each rig's rows a piece at a
+        # time, and faulting the pages in that scattered order costs 10x more
+        self.block.fill(0.0)
         self.chunk = np.empty((_CHUNK, 7, lengths.size))
         self.k0 = 0  # sample index of chunk row 0
         self.j = 0  # rows filled
