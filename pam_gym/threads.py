@@ -13,6 +13,15 @@ every step (:meth:`ThreadPolicy.threads_for`):
   within the cores this process may run on (``os.sched_getaffinity``), numba's thread
   count (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``) and the env's ``num_threads``.
 
+Second, numba's OpenMP threads wait for the next parallel loop asleep, not spinning:
+importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless it is set already
+(:data:`OMP_WAIT_POLICY`). GNU OpenMP's default is to spin for some milliseconds after
+every loop, which keeps a thread runnable between steps: on a core shared with another
+process the spinning thread is descheduled, and the next step waits a whole time slice
+for it (measured: 2 threads 7-11 ms per step against 1 thread's 0.05-1 ms, with one
+busy process; asleep, 0.8-0.96x the one-thread speed). The setting reaches OpenMP when
+it starts, so only if no numba parallel code ran in the process before pam-gym's.
+
 A core counts as idle when other processes use less than :data:`BUSY_CORE_FRACTION` of
 it. Until the first measurement is complete (the first :data:`SAMPLE_S` seconds after
 the first parallel-sized step), and where ``/proc/stat`` does not exist, a step runs on
@@ -38,6 +47,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "OMP_WAIT_POLICY",
     "PARALLEL_MIN_ENVS",
     "SAMPLE_S",
     "BUSY_CORE_FRACTION",
@@ -47,6 +57,10 @@ __all__ = [
     "allowed_cores",
     "main",
 ]
+
+#: How OpenMP threads wait between parallel loops, unless ``OMP_WAIT_POLICY`` is set.
+OMP_WAIT_POLICY = "PASSIVE"
+os.environ.setdefault("OMP_WAIT_POLICY", OMP_WAIT_POLICY)
 
 #: Smallest batch that is stepped on more than one thread (when cores are idle): below it
 #: waking numba's threads costs more than the split saves. Measured with
@@ -281,8 +295,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     after = _IDLE.sample()
     load = "unknown" if before is None or after is None else (
         f"{IdleCores.between(before, after):.2f} cores")
-    print(f"threading layer {numba.threading_layer()}, {threads} threads; other processes "
-          f"used {load} meanwhile")
+    print(f"threading layer {numba.threading_layer()} (OMP_WAIT_POLICY="
+          f"{os.environ.get('OMP_WAIT_POLICY')}), {threads} threads; other processes used "
+          f"{load} meanwhile")
     print(f"{'envs':>6} {'1 thread us':>12} {f'{threads} threads us':>12} {'speed-up':>9}")
     for n, serial, parallel in rows:
         print(f"{n:6d} {serial * 1e6:12.1f} {parallel * 1e6:12.1f} {serial / parallel:9.2f}")
