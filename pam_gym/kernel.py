@@ -116,8 +116,7 @@ SUBSTEPS = 29
 N_SIM = 30
 
 #: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
-#: of 1, 2, 4 and 8, 4 was fastest on the project's machine (a step of 4096 envs on one
-#: thread: 341, 271, 264 and 271 ns per env-step).
+#: of 1, 2, 4 and 8, 4 was the fastest on the project's machine.
 LANES = 4
 
 #: ``info`` key -> the slot of ``sim`` it reports, at reset and after every step (SI).
