@@ -171,12 +171,15 @@ def run_jobs(
     control_hz: float = 1000.0,
     batch_size: int = DEFAULT_BATCH_SIZE,
     on_progress: Callable[[float], None] | None = None,
+    batched: bool = True,
 ) -> list[list[Outcome]]:
     """Run every job's rigs (module docs); a rig's failure is its outcome, not raised.
 
     :param jobs: the jobs
     :param control_hz: control rate of every rig, Hz
     :param batch_size: rigs per vector env, >= 1
+    :param batched: False runs every rig alone through ``run_episode`` (the scalar path
+        the batches reproduce: for comparisons and timings)
     :param on_progress: called now and then with the simulated seconds done since the
         last call, all rigs together (a rig counts its experiment's length in all)
     :return: per job, per rig: its Trace or the exception ``run_episode`` raises for it
@@ -188,7 +191,12 @@ def run_jobs(
     report = on_progress or (lambda seconds: None)
     results: list[list[Outcome | None]] = [[None] * len(job.rigs) for job in jobs]
     try:
-        plan = _plan(jobs, size, hz)
+        if batched:
+            plan = _plan(jobs, size, hz)
+        else:
+            plan = _Plan(alone=[(j, r) for j, job in enumerate(jobs)
+                                for r in range(len(job.rigs))])
+            plan.uncounted.update(plan.alone)
         for batch in plan.batches:
             plan.alone += _run_batch(batch, jobs, hz, results, report)
         for j, r in plan.alone:

@@ -200,6 +200,7 @@ def run_suite(
     progress: bool | None = None,
     on_failure: Callable[[str], None] | None = None,
     batch_size: int | None = None,
+    batched: bool = True,
 ) -> SuiteResult:
     """Run every controller x experiment x seed and score each run.
 
@@ -227,6 +228,9 @@ def run_suite(
         ``warnings.warn``
     :param batch_size: rigs per vector env (None:
         :data:`pam_gym.eval.batched.DEFAULT_BATCH_SIZE`); the results do not depend on it
+    :param batched: False runs every run alone through
+        :func:`pam_gym.eval.runner.run_episode`, one after the other (the same results;
+        for comparisons and timings)
     :raises ValueError: bad arguments, before anything runs (:func:`validate`)
     """
     from tqdm.auto import tqdm
@@ -269,7 +273,7 @@ def run_suite(
     try:
         bar.set_postfix_str(", ".join(controller_label(c) for c in ctrl_list), refresh=False)
         outcomes = run_jobs(jobs, control_hz=control_hz, batch_size=size,
-                            on_progress=bar.update)
+                            on_progress=bar.update, batched=batched)
     except KeyboardInterrupt as stop:
         interrupted = True
         outcomes = getattr(stop, "results", None)  # the batches that finished

@@ -244,7 +244,7 @@ def test_a_controller_that_is_not_batched_runs_rig_by_rig() -> None:
 
 
 # --- the suite and the studies do not depend on the batch size ----------------------------
-def test_the_suite_gives_the_same_frame_whatever_the_batch_size() -> None:
+def test_the_suite_gives_the_scalar_frame_whatever_the_batch_size() -> None:
     from pam_gym.eval.suite import run_suite
 
     kw = {"experiments": ["step", "sine_1hz"], "seeds": 2, "progress": False,
@@ -252,7 +252,9 @@ def test_the_suite_gives_the_same_frame_whatever_the_batch_size() -> None:
     ctrls = ["pismc", "pid", ("hold", _Hold), ("boom", lambda: _BatchHold(boom=50))]
     one = run_suite(ctrls, batch_size=1, **kw)
     many = run_suite(ctrls, **kw)  # every batched rig in one vector env
+    alone = run_suite(ctrls, batched=False, **kw)  # every run through run_episode
     pd.testing.assert_frame_equal(one.frame, many.frame, check_exact=True)
+    pd.testing.assert_frame_equal(alone.frame, many.frame, check_exact=True)
     boom = many.frame[many.frame["controller"] == "boom"]
     assert (boom["error"] == "RuntimeError: controller bug at step 50").all()
     assert_same_trace(many.traces[("pid", "sine_1hz")], run_episode("pid", "sine_1hz", 0))
