@@ -3,7 +3,7 @@
 :func:`run_jobs` is the engine behind :func:`pam_gym.eval.runner.run_episodes`, the
 suite (:func:`pam_gym.eval.suite.run_suite`) and the robustness studies
 (:func:`pam_gym.eval.cases.run_cases`). A :class:`Job` is one controller on a list of
-:class:`Rig` s (each its own experiment, seed, plant and lab); :func:`run_jobs` returns,
+rigs (:class:`Rig`: each its own experiment, seed, plant and lab); :func:`run_jobs` returns,
 for every rig, the :class:`~pam_gym.eval.runner.Trace` that
 :func:`~pam_gym.eval.runner.run_episode` gives for that rig, bit for bit, or the
 exception it raises.
@@ -19,7 +19,10 @@ records ``info`` and the measured contraction of every rig. A rig's episode ends
 own truncation (rigs of different experiments may share a batch; an env that ended is
 reset by the vector env and its later samples are ignored). Env i seeded ``s`` is a
 scalar env seeded ``s`` (the vector env's contract) and row i of ``act_batch`` is what
-the rig gets alone (the batch protocol's), so the traces are the scalar ones.
+the rig gets alone (the batch protocol's), so the traces are the scalar ones. The
+traces of one batch share one block of memory: each trace's arrays are contiguous views
+of it. ``run_jobs(..., batched=False)`` runs every rig through ``run_episode`` instead,
+the path the batches reproduce.
 
 Failures, per rig, as :func:`~pam_gym.eval.runner.run_episode` reports them:
 
@@ -70,10 +73,10 @@ __all__ = ["DEFAULT_BATCH_SIZE", "Interrupted", "Job", "Outcome", "Rig", "check_
            "run_jobs"]
 
 DEFAULT_BATCH_SIZE = 256
-"""Rigs per vector env by default. At 256 rigs a step's fixed Python cost (the vector
-env's ``step``, one ``act_batch`` per lane, the recording) is a small part of the
-step; more rigs gain little and hold more trace memory (7 float64 samples per rig and
-step: 365 MB for 256 rigs of the 25.5 s ``poly7_rest``)."""
+"""Rigs per vector env by default. A step's fixed Python cost (the vector env's
+``step``, one ``act_batch`` per lane, the recording) is shared by the rigs of a batch,
+and the trace memory grows with them: 7 float64 samples per rig and step, 365 MB for
+256 rigs of the 25.5 s ``poly7_rest``."""
 
 #: What a rig ends with: its trace, or the exception ``run_episode`` raises for it.
 Outcome = Trace | Exception
