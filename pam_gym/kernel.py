@@ -70,8 +70,6 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-# For its side effect: how numba's OpenMP threads wait, set before any parallel loop runs.
-import pam_gym.threads  # noqa: F401
 from pam_gym._index import PATM, PS, U_MAX
 from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
 from pam_gym.errors import SimulationError

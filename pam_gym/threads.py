@@ -2,9 +2,9 @@
 
 A parallel step splits the envs evenly between numba's threads and returns when the
 slowest share is done, so a thread that has to share its core with another busy process
-holds the whole step back: on a 2-core machine with one other busy process, two threads
-were 4x slower than one. :class:`ThreadPolicy` therefore chooses the thread count before
-every step (:meth:`ThreadPolicy.threads_for`):
+holds the whole step back (below: up to 200x slower than one thread). And on idle cores
+a small batch is done before the threads are. :class:`ThreadPolicy` therefore chooses
+the thread count before every step (:meth:`ThreadPolicy.threads_for`):
 
 - one thread (the calling thread, no thread pool at all) below
   :data:`PARALLEL_MIN_ENVS` envs, where waking the pool costs more than it saves;
@@ -13,14 +13,19 @@ every step (:meth:`ThreadPolicy.threads_for`):
   within the cores this process may run on (``os.sched_getaffinity``), numba's thread
   count (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``) and the env's ``num_threads``.
 
-Second, numba's OpenMP threads wait for the next parallel loop asleep, not spinning:
-importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless it is set already
-(:data:`OMP_WAIT_POLICY`). GNU OpenMP's default is to spin for some milliseconds after
-every loop, which keeps a thread runnable between steps: on a core shared with another
-process the spinning thread is descheduled, and the next step waits a whole time slice
-for it (measured: 2 threads 7-11 ms per step against 1 thread's 0.05-1 ms, with one
-busy process; asleep, 0.8-0.96x the one-thread speed). The setting reaches OpenMP when
-it starts, so only if no numba parallel code ran in the process before pam-gym's.
+Why not share the cores anyway: numba's OpenMP threads (GNU OpenMP, the ``omp``
+threading layer) spin for milliseconds after every parallel loop, so between steps they
+stay runnable, and on a core shared with a busy process the spinning thread is
+descheduled and the next step waits a whole time slice for it. Measured with
+``python -m pam_gym.threads`` and one busy process: 2 threads took 7.7-10.8 ms per step
+at 64-4096 envs, 1 thread 0.05-1.0 ms. With ``OMP_WAIT_POLICY=PASSIVE`` the threads
+sleep instead and 2 threads ran at 0.81-0.96 of 1 thread's speed under that load, but
+on an idle core waking them cost about 90 us per step on this project's (virtual)
+machine, so 2 threads were slower than 1 up to 256 envs and only 1.15x faster at 1024
+(spinning: 1.24x at 64, 1.61x at 1024). pam-gym therefore leaves OpenMP's default and
+keeps a step on one thread while the cores are busy; set ``OMP_WAIT_POLICY=PASSIVE``
+yourself where waking threads is cheap and loads come and go faster than
+:data:`SAMPLE_S`.
 
 A core counts as idle when other processes use less than :data:`BUSY_CORE_FRACTION` of
 it. Until the first measurement is complete (the first :data:`SAMPLE_S` seconds after
@@ -47,7 +52,6 @@ import numba
 import numpy as np
 
 __all__ = [
-    "OMP_WAIT_POLICY",
     "PARALLEL_MIN_ENVS",
     "SAMPLE_S",
     "BUSY_CORE_FRACTION",
@@ -57,10 +61,6 @@ __all__ = [
     "allowed_cores",
     "main",
 ]
-
-#: How OpenMP threads wait between parallel loops, unless ``OMP_WAIT_POLICY`` is set.
-OMP_WAIT_POLICY = "PASSIVE"
-os.environ.setdefault("OMP_WAIT_POLICY", OMP_WAIT_POLICY)
 
 #: Smallest batch that is stepped on more than one thread (when cores are idle): below it
 #: waking numba's threads costs more than the split saves. Measured with

@@ -3,7 +3,6 @@ cores, one per idle core otherwise, a fixed count when asked; the load measureme
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -137,14 +136,3 @@ def test_the_measuring_command_prints_serial_and_parallel_times_per_batch_size(c
 def test_the_measuring_command_refuses_bad_sizes(capsys):
     assert threads.main(["--sizes", "4,x"]) == 2
     assert "--sizes '4,x'" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize(("given", "expected"), [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
-def test_openmp_threads_wait_asleep_unless_the_user_chose(given, expected):
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    if given is not None:
-        env["OMP_WAIT_POLICY"] = given
-    code = "import os, pam_gym.kernel; print(os.environ['OMP_WAIT_POLICY'])"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True).stdout
-    assert out.strip() == expected
