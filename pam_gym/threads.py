@@ -28,7 +28,10 @@ yourself where waking threads is cheap and loads come and go faster than
 :data:`SAMPLE_S`.
 
 A core counts as idle when other processes use less than :data:`BUSY_CORE_FRACTION` of
-it. Until the first measurement is complete (the first :data:`SAMPLE_S` seconds after
+it. A load that starts between two measurements shows first as a stalled parallel step:
+one more than :data:`STALL_FACTOR` times slower per env than the env's one-thread steps
+sends the env back to one thread for :data:`SAMPLE_S` (:meth:`ThreadPolicy.record`).
+Until the first measurement is complete (the first :data:`SAMPLE_S` seconds after
 the first parallel-sized step), and where ``/proc/stat`` does not exist, a step runs on
 one thread: never slower than that. The choice changes only how fast a step is, never
 its numbers (:func:`pam_gym.kernel.step_batch`).
@@ -56,6 +59,7 @@ __all__ = [
     "SAMPLE_S",
     "BUSY_CORE_FRACTION",
     "REFRESH_S",
+    "STALL_FACTOR",
     "IdleCores",
     "ThreadPolicy",
     "allowed_cores",
@@ -76,6 +80,10 @@ BUSY_CORE_FRACTION = 0.25
 
 #: How long a step's choice of thread count stands before the load is looked up again, s.
 REFRESH_S = 0.01
+
+#: A parallel step this many times slower per env than the env's one-thread steps was
+#: stalled by a thread without a core (:meth:`ThreadPolicy.record`).
+STALL_FACTOR = 2.0
 
 
 def allowed_cores() -> list[int]:
@@ -211,6 +219,13 @@ class ThreadPolicy:
         #: numba's thread count for the calling thread (``numba.get_num_threads``), as
         #: last looked up.
         self.numba_threads = 1
+        self._serial_s: float | None = None  # one-thread wall time per env-step, s
+        self._hold = -math.inf  # one thread until then (a stalled parallel step)
+
+    def timed(self, n_envs: int) -> bool:
+        """Whether steps of ``n_envs`` envs should be :meth:`record`-ed (the choice is
+        automatic and may be parallel)."""
+        return self.num_threads is None and n_envs >= PARALLEL_MIN_ENVS
 
     def threads_for(self, n_envs: int) -> int:
         """Threads for a step of ``n_envs`` envs now (module docs).
@@ -230,9 +245,29 @@ class ThreadPolicy:
                 if fixed is None:
                     limit = min(self.numba_threads, len(self._idle.cores))
                     self._parallel = max(1, min(limit, self._idle.idle())) if limit > 1 else 1
-            threads = self._parallel if fixed is None else fixed
+            if fixed is not None:
+                threads = fixed
+            else:
+                threads = 1 if now < self._hold else self._parallel
         self.last = threads
         return threads
+
+    def record(self, threads: int, n_envs: int, seconds: float) -> None:
+        """Tell the policy how long a step of ``n_envs`` envs on ``threads`` threads took.
+
+        One-thread steps keep a running mean of the time per env-step; a parallel step
+        more than :data:`STALL_FACTOR` times slower than that was held back by a thread
+        without a core (a load that came after the last measurement), and the next
+        :data:`SAMPLE_S` seconds of steps run on one thread.
+
+        :param seconds: wall time of the step, s.
+        """
+        per_env = seconds / n_envs
+        if threads == 1:
+            old = self._serial_s
+            self._serial_s = per_env if old is None else 0.9 * old + 0.1 * per_env
+        elif self._serial_s is not None and per_env > STALL_FACTOR * self._serial_s:
+            self._hold = time.monotonic() + SAMPLE_S
 
 
 # --- the measurement behind PARALLEL_MIN_ENVS -----------------------------------------

@@ -14,6 +14,7 @@ rewards and info of a scalar env reset with ``seed=s + i`` and given the same ac
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -162,6 +163,7 @@ class PAMTrackVectorEnv(VectorEnv):
             )
         n = int(num_envs)
         self._policy = ThreadPolicy(num_threads)
+        self._timed = self._policy.timed(int(num_envs))
         #: The settings of each env (its plant and rig; the rest is common to all).
         self._env_settings = _settings_per_env(
             n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s
@@ -376,11 +378,15 @@ class PAMTrackVectorEnv(VectorEnv):
         out = np.empty((len(REPORT_SLOTS), n))  # rows: the info values, then the reward
         terminated = np.empty(n, dtype=bool)
         truncated = np.empty(n, dtype=bool)
+        threads = self._policy.threads_for(n)
+        start = time.perf_counter() if self._timed else 0.0
         self._n_flag, self._n_done = step_batch(
             self._sims, self._params, self._breaks, self._coefs, self._sines, self._sizes,
             self._noise, obs, actions, self._done, out, terminated, truncated, self._status,
-            self._policy.threads_for(n), self._policy.numba_threads,
+            threads, self._policy.numba_threads,
         )
+        if self._timed:
+            self._policy.record(threads, n, time.perf_counter() - start)
         if self._n_flag:
             failed = np.flatnonzero(self._status & NONFINITE)
             if failed.size:

@@ -61,6 +61,20 @@ def test_the_thread_count_never_exceeds_numbas_setting_or_the_allowed_cores():
         numba.set_num_threads(before)
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_a_stalled_parallel_step_sends_the_env_back_to_one_thread():
+    n = PARALLEL_MIN_ENVS
+    policy = _policy(0.0)
+    assert policy.timed(n) and not policy.timed(n - 1)
+    policy.record(1, n, n * 1e-6)  # one thread: 1 us per env-step
+    assert policy.threads_for(n) == 2
+    policy.record(2, n, n * 0.8e-6)  # a parallel step as it should be
+    assert policy.threads_for(n) == 2
+    policy.record(2, n, n * 3e-6)  # 3x slower than one thread: stalled
+    assert policy.threads_for(n) == 1
+    assert not ThreadPolicy(2).timed(n)  # a fixed count is not second-guessed
+
+
 def test_a_fixed_thread_count_is_used_for_every_batch_and_load():
     assert _policy(2.0, num_threads=1).threads_for(10_000) == 1
     if numba.config.NUMBA_NUM_THREADS >= 2:
