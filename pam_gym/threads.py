@@ -330,9 +330,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     after = _IDLE.sample()
     load = "unknown" if before is None or after is None else (
         f"{IdleCores.between(before, after):.2f} cores")
-    print(f"threading layer {numba.threading_layer()} (OMP_WAIT_POLICY="
-          f"{os.environ.get('OMP_WAIT_POLICY')}), {threads} threads; other processes used "
-          f"{load} meanwhile")
+    wait = os.environ.get("OMP_WAIT_POLICY", "unset")
+    print(f"threading layer {numba.threading_layer()} (OMP_WAIT_POLICY {wait}), {threads} "
+          f"threads; other processes used {load} meanwhile")
     print(f"{'envs':>6} {'1 thread us':>12} {f'{threads} threads us':>12} {'speed-up':>9}")
     for n, serial, parallel in rows:
         print(f"{n:6d} {serial * 1e6:12.1f} {parallel * 1e6:12.1f} {serial / parallel:9.2f}")
