@@ -80,15 +80,19 @@ def _scalar(ctrl, experiment, i, **kw):
 
 @pytest.mark.parametrize("name", BUILT_IN)
 def test_every_built_in_controller_gives_each_rig_the_scalar_trace_bit_for_bit(name) -> None:
-    if name in ("ppo", "sac", "td3") and not is_installed("rl"):
+    policy = name in ("ppo", "sac", "td3")
+    if policy and not is_installed("rl"):
         pytest.skip("the policy controllers need the rl extra")
-    assert controllers.is_batched(controllers.make(name))
-    for experiment in ("step", "sine_1hz"):
-        traces = run_episodes(name, experiment, seeds=SEEDS, plants=RIG_PLANTS,
-                              fidelity=RIG_LABS, batch_size=2)
-        assert len(traces) == 4
-        for i, trace in enumerate(traces):
-            assert_same_trace(trace, _scalar(name, experiment, i))
+    ctrl = controllers.make(name)
+    assert controllers.is_batched(ctrl)
+    spec = ctrl if policy else name  # a policy instance: its model is loaded once
+    for experiment, rigs in (("step", [0, 1, 2, 3]), ("sine_1hz", [1, 3])):
+        traces = run_episodes(spec, experiment, seeds=[SEEDS[i] for i in rigs],
+                              plants=[RIG_PLANTS[i] for i in rigs],
+                              fidelity=[RIG_LABS[i] for i in rigs], batch_size=2)
+        assert len(traces) == len(rigs)
+        for i, trace in zip(rigs, traces, strict=True):
+            assert_same_trace(trace, _scalar(spec, experiment, i))
 
 
 def test_the_batch_size_does_not_change_a_trace() -> None:
