@@ -294,3 +294,17 @@ def test_a_studys_cases_csv_is_the_same_with_batches_of_one_and_of_many(
     assert one == many and len(one) == 8
     assert {r["status"] for r in one if r["controller"] == "boom_test"} == {"error"}
     assert {r["status"] for r in one if r["controller"] == "pid"} == {"ok"}
+
+
+def test_ctrl_c_keeps_the_runs_of_the_batches_that_finished() -> None:
+    from pam_gym.eval.suite import run_suite
+
+    class _CtrlC(_BatchHold):
+        def act_batch(self, obs):
+            raise KeyboardInterrupt
+
+    result = run_suite(["pid", ("ctrl_c", _CtrlC)], ["step"], seeds=2, batch_size=2,
+                       progress=False)  # pid's two rigs are one batch, then Ctrl-C
+    assert result.interrupted
+    assert result.frame["controller"].tolist() == ["pid", "pid"]
+    assert (result.frame["status"] == "ok").all()
