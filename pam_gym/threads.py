@@ -30,7 +30,7 @@ yourself where waking threads is cheap and loads come and go faster than
 A core counts as idle when other processes use less than :data:`BUSY_CORE_FRACTION` of
 it. A load that starts between two measurements shows first as a stalled parallel step:
 one more than :data:`STALL_FACTOR` times slower per env than the env's one-thread steps
-sends the env back to one thread for :data:`SAMPLE_S` (:meth:`ThreadPolicy.record`).
+sends the env back to one thread for :data:`STALL_HOLD_S` (:meth:`ThreadPolicy.record`).
 Until the first measurement is complete (the first :data:`SAMPLE_S` seconds after
 the first parallel-sized step), and where ``/proc/stat`` does not exist, a step runs on
 one thread: never slower than that. The choice changes only how fast a step is, never
@@ -60,6 +60,7 @@ __all__ = [
     "BUSY_CORE_FRACTION",
     "REFRESH_S",
     "STALL_FACTOR",
+    "STALL_HOLD_S",
     "IdleCores",
     "ThreadPolicy",
     "allowed_cores",
@@ -82,8 +83,11 @@ BUSY_CORE_FRACTION = 0.25
 REFRESH_S = 0.01
 
 #: A parallel step this many times slower per env than the env's one-thread steps was
-#: stalled by a thread without a core (:meth:`ThreadPolicy.record`).
+#: stalled by a thread without a core (:meth:`ThreadPolicy.record`) ...
 STALL_FACTOR = 2.0
+#: ... and the env steps on one thread for this long, s: until the load measurement
+#: has seen a load that stays, without giving up the threads for a passing one.
+STALL_HOLD_S = 0.05
 
 
 def allowed_cores() -> list[int]:
@@ -258,7 +262,7 @@ class ThreadPolicy:
         One-thread steps keep a running mean of the time per env-step; a parallel step
         more than :data:`STALL_FACTOR` times slower than that was held back by a thread
         without a core (a load that came after the last measurement), and the next
-        :data:`SAMPLE_S` seconds of steps run on one thread.
+        :data:`STALL_HOLD_S` seconds of steps run on one thread.
 
         :param seconds: wall time of the step, s.
         """
@@ -267,7 +271,7 @@ class ThreadPolicy:
             old = self._serial_s
             self._serial_s = per_env if old is None else 0.9 * old + 0.1 * per_env
         elif self._serial_s is not None and per_env > STALL_FACTOR * self._serial_s:
-            self._hold = time.monotonic() + SAMPLE_S
+            self._hold = time.monotonic() + STALL_HOLD_S
 
 
 # --- the measurement behind PARALLEL_MIN_ENVS -----------------------------------------
