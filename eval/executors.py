@@ -32,8 +32,8 @@ opening of an HTTP/2 connection (Ray's GCS and Ray Client both speak gRPC, which
 HTTP/2), each within :data:`RAY_CONNECT_TIMEOUT_S`. ``ray.init`` itself retries an
 address that does not answer for many minutes, so an unreachable or mistyped address
 (nothing listening, a firewall that drops the packets, another kind of server) is a
-``ValueError`` within seconds instead. Other forms (``auto``) are Ray's to resolve, and
-any failure of ``ray.init`` is a ``ValueError`` too.
+``ValueError`` within seconds instead. Other forms (``auto``, another ``scheme://``) are
+Ray's to resolve, and any failure of ``ray.init`` is a ``ValueError`` too.
 
 Work is kept at two items per worker in flight, so results stream back as they finish
 and an interrupted run has little queued work to cancel. A function registered at run
@@ -364,7 +364,7 @@ class RayExecutor(Executor):
 
 def probe_ray_address(address: str, timeout_s: float | None = None) -> None:
     """Check that a Ray ``HOST:PORT`` or ``ray://HOST:PORT`` address answers (module docs);
-    other forms (``auto``) pass unchecked.
+    other forms (``auto``, another scheme) pass unchecked.
 
     :param timeout_s: for the connection, and again for the answer (default
         :data:`RAY_CONNECT_TIMEOUT_S`)
@@ -377,9 +377,7 @@ def probe_ray_address(address: str, timeout_s: float | None = None) -> None:
     if not sep:
         scheme, rest = "", text
     elif scheme != "ray":
-        raise ValueError(f"--address {address}: unknown scheme {scheme + '://'!r}; pass "
-                         "HOST:PORT (a cluster's GCS, e.g. 10.0.0.5:6379), "
-                         "ray://HOST:PORT (Ray Client) or auto")
+        return  # another client protocol (a Ray plugin's): Ray's to resolve
     host, colon, port_text = rest.rpartition(":")
     if not colon or not port_text.isdigit():
         if scheme:
