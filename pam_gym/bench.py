@@ -272,39 +272,29 @@ def eval_speedup(experiments: Sequence[str], seeds: int, rounds: int
     """Wall seconds of ``pam-eval --controller pismc smc pid --seeds N`` on
     ``experiments``: through the batched suite, and one episode after the other.
 
-    Batched: :func:`pam_gym.eval.run_suite` (what pam-eval runs). One after the other:
-    :func:`pam_gym.eval.runner.run_episode` and :func:`pam_gym.eval.suite.score` for
-    every controller x experiment x seed, the path before batching. Both once to compile,
-    then ``rounds`` times alternately (median). Returns (batched s, one-by-one s, cores'
-    worth other processes used meanwhile).
+    Both are :func:`pam_gym.eval.run_suite` (what pam-eval runs): batched, and with
+    ``batched=False``, every run alone through :func:`pam_gym.eval.runner.run_episode`,
+    the path before batching. Both once to compile, then ``rounds`` times alternately
+    (median). Returns (batched s, one-by-one s, cores' worth other processes used
+    meanwhile).
     """
-    from pam_gym.eval.experiments import Experiment, get_experiment
-    from pam_gym.eval.runner import run_episode
-    from pam_gym.eval.suite import run_suite, score
-    from pam_gym.params import resolve_params
+    from pam_gym.eval.experiments import get_experiment
+    from pam_gym.eval.suite import run_suite
 
-    plant = resolve_params(None)
-    exps = [get_experiment(e) for e in experiments]
+    exps = [get_experiment(e).id for e in experiments]
 
-    def batched(exps: Sequence[Experiment] = exps, seeds: int = seeds) -> float:
+    def suite(batched: bool, exps: Sequence[str] = exps, seeds: int = seeds) -> float:
         start = time.perf_counter()
-        run_suite(list(TARGET_CONTROLLERS), [e.id for e in exps], seeds=seeds,
-                  keep_traces=False, progress=False)
+        run_suite(list(TARGET_CONTROLLERS), list(exps), seeds=seeds, keep_traces=False,
+                  progress=False, batched=batched)
         return time.perf_counter() - start
 
-    def one_by_one(exps: Sequence[Experiment] = exps, seeds: int = seeds) -> float:
-        start = time.perf_counter()
-        for ctrl in TARGET_CONTROLLERS:
-            for exp in exps:
-                for seed in range(seeds):
-                    score(run_episode(ctrl, exp, seed), exp, plant)
-        return time.perf_counter() - start
-
-    shortest = [min(exps, key=lambda e: e.duration_s)]
-    batched(shortest, 1)  # compiled, imported, warm
-    one_by_one(shortest, 1)
+    shortest = [min(exps, key=lambda e: get_experiment(e).duration_s)]
+    suite(True, shortest, 1)  # compiled, imported, warm
+    suite(False, shortest, 1)
     with _others_meanwhile() as others:
-        times = _interleaved({"batched": batched, "one_by_one": one_by_one}, rounds)
+        times = _interleaved({"batched": lambda: suite(True),
+                              "one_by_one": lambda: suite(False)}, rounds)
     return times["batched"], times["one_by_one"], others[0]
 
 
