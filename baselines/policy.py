@@ -57,7 +57,7 @@ from pam_gym.baselines.config import ALGOS
 from pam_gym.baselines.files import find_policy_files
 from pam_gym.controllers.base import (
     NonFiniteCommandError,
-    check_observation,
+    act_one_rig,
     check_observation_batch,
     check_spaces,
 )
@@ -198,12 +198,7 @@ class PolicyController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]:
         ``act_batch(obs[None])[0]``."""
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        if self.n != 1:
-            raise RuntimeError(f"{self.name} was reset for n = {self.n} rigs: use "
-                               "act_batch(obs) with one row per rig, or reset(...) for one")
-        return self._act(check_observation(obs, self.name)[None])[0]
+        return act_one_rig(self, obs)
 
     # --- internals --------------------------------------------------------------------
     def _act(self, obs: np.ndarray) -> np.ndarray:

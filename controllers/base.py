@@ -420,6 +420,23 @@ class BaseController(_GainsController, abc.ABC):
         """One sample: measurement in SI units -> valve command, V."""
 
 
+def act_one_rig(ctrl: Any, obs: np.ndarray) -> NDArray[np.float32]:
+    """The scalar ``act(obs)`` of a batch controller reset for one rig:
+    ``ctrl._act(obs[None])[0]`` after the checks (shape (1,) float32 out).
+
+    Shared by :class:`BaseBatchController` and the policy controllers, whose
+    ``_act`` takes an already checked (n, 9) batch.
+
+    :raises RuntimeError: before ``reset``, or after a ``reset_batch`` of n > 1.
+    """
+    if ctrl.dt_s is None:
+        raise RuntimeError(f"{ctrl.name}: call reset(dt_s=..., ...) before act()")
+    if ctrl.n != 1:
+        raise RuntimeError(f"{ctrl.name} was reset for n = {ctrl.n} rigs: use "
+                           "act_batch(obs) with one row per rig, or reset(...) for one")
+    return ctrl._act(check_observation(obs, ctrl.name)[None])[0]
+
+
 class BaseBatchController(_GainsController, abc.ABC):
     """The built-in classical controllers' base: both protocols on one compiled kernel.
 
@@ -501,12 +518,7 @@ class BaseBatchController(_GainsController, abc.ABC):
 
         :raises RuntimeError: before :meth:`reset`, or after a ``reset_batch`` of n > 1.
         """
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        if self.n != 1:
-            raise RuntimeError(f"{self.name} was reset for n = {self.n} rigs: use "
-                               "act_batch(obs) with one row per rig, or reset(...) for one")
-        return self._act(check_observation(obs, self.name)[None])[0]
+        return act_one_rig(self, obs)
 
     def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
         out = np.empty((obs.shape[0], 1), np.float32)
