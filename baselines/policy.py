@@ -215,8 +215,14 @@ class PolicyController:
             p_obs[:, OBS_U_PREV] = self._action[:, 0]
             self._x_last = x
             self.policy_obs = p_obs
-            self._action = self._policy_actions(p_obs)
             self.decisions += 1
+            try:
+                self._action = self._policy_actions(p_obs)
+            except NonFiniteCommandError as err:
+                # the other rigs' decision stands and their state moves on (protocol)
+                self._action = err.actions
+                self._k += 1
+                raise
         self._k += 1
         return self._action.copy()
 

@@ -415,3 +415,30 @@ def test_pam_train_budgets_accept_exponents_but_not_fractions():
                                 ).timesteps == 200_000
     with pytest.raises(SystemExit):
         _parser().parse_args(["--algo", "sac", "--out", "x", "--timesteps", "1.5"])
+
+
+def test_a_non_finite_policy_action_fails_its_rig_and_the_others_move_on():
+    from pam_gym.controllers import NonFiniteCommandError
+
+    _ensure_registered("td3")
+    ctrl = controllers.make("td3")
+    env = gym.make("PAM-Track-v0")
+    ctrl.reset_batch(2, dt_s=1e-3, observation_space=env.observation_space,
+                     action_space=env.action_space)
+    actor = ctrl.actor
+
+    def nan_in_rig_0(o):
+        a = actor(o)
+        a[0, 0] = np.nan
+        return a
+
+    ctrl.actor = nan_in_rig_0
+    obs = np.zeros((2, 9), np.float32)
+    with pytest.raises(NonFiniteCommandError) as err:
+        ctrl.act_batch(obs)
+    assert list(err.value.rigs) == [0]
+    assert ctrl.decisions == 1  # the decision was taken for rig 1
+    ctrl.actor = actor
+    held = ctrl.act_batch(obs)  # a held sample: rig 1 keeps the action it was given
+    assert held[1, 0] == err.value.actions[1, 0]
+    assert ctrl.decisions == 1
