@@ -245,7 +245,10 @@ class ModelObserver:
     linearised at X_LIN_M (mid-stroke, at rest, valve closed), for random-walk
     process noise ``q_velocity_m_s`` on v, ``q_pressure_pa`` on P and ``q_force_n`` on d
     per sample, and measurement noise ``position_std_m`` and ``pressure_std_pa``; it is
-    the same for every rig.
+    the same for every rig. With the defaults of :class:`SMCGains` on the reconstructed
+    plant the a-priori error map ``A (I - L H)`` has eigenvalue moduli 0.073, 0.939
+    (twice) and 0.984 (the predictor alone: two on the unit circle), and the nonlinear
+    observer's error decays at that rate (``tests/test_controllers.py``).
 
     :param p: packed nominal parameters. :param dt_s: sample time, s.
     :param q_velocity_m_s: m/s. :param q_pressure_pa: Pa. :param q_force_n: N.

@@ -16,7 +16,7 @@ from pam_gym.controllers import registry
 from pam_gym.controllers.filters import BackwardDifference, Integrator, LowPass
 from pam_gym.controllers.pismc import PISMC, sat
 from pam_gym.controllers.smc import ModelObserver, third_order_model
-from pam_gym.dynamics import derivative, equilibrium_pressure
+from pam_gym.dynamics import advance, derivative, equilibrium_pressure, substeps_for
 from pam_gym.muscle import acceleration
 from pam_gym.observation import OBS_BOUNDS, OBS_SIZE, decode, fill_observation
 from pam_gym.params import preset
@@ -327,7 +327,7 @@ def test_smc_input_gain_at_mid_stroke_is_the_nominal_g0() -> None:
     assert g_fill == pytest.approx(4314.0, rel=2e-3)  # docs/model.md, check figures
 
 
-def test_smc_observer_error_dynamics_are_stable_and_start_at_rest() -> None:
+def test_smc_observer_starts_at_rest_on_its_first_reading() -> None:
     p = preset().as_array()
     obs = ModelObserver(p, DT, 1e-4, 5.0, 0.05, 4.5e-6, 300.0, 109.0)
     x = PAPER_OFFSET_M
@@ -336,6 +336,66 @@ def test_smc_observer_error_dynamics_are_stable_and_start_at_rest() -> None:
     assert (xe[0], ve[0]) == (x, 0.0) and ae[0] == pytest.approx(0.0, abs=1e-9)
     assert d[0] == pytest.approx(0.0, abs=1e-9)
     assert obs.gain.shape == (4, 2) and np.all(np.isfinite(obs.gain))
+
+
+def _observer_transition(p: np.ndarray) -> np.ndarray:
+    """The observer's one-period map of [x, v, P, d] at mid-stroke rest, valve closed,
+    linearised by central differences of the plant integrator itself (advance), not of
+    the observer's own code; 4 x 4."""
+    n_sub, h = substeps_for(DT, p)
+    mass = preset().M
+
+    def one_period(z: np.ndarray) -> np.ndarray:
+        s = np.array([z[0], z[1], z[2], 0.0])
+        assert advance(s, 0.0, h, n_sub, 0.0, p, z[3] / mass)
+        return np.array([s[0], s[1], s[2], z[3]])
+
+    x0 = PAPER_OFFSET_M
+    z0 = np.array([x0, 0.0, equilibrium_pressure(x0, p), 0.0])
+    jac = np.zeros((4, 4))
+    for i, eps in enumerate((3e-7, 3e-6, 3.0, 3e-3)):  # m, m/s, Pa, N
+        up, down = z0.copy(), z0.copy()
+        up[i] += eps
+        down[i] -= eps
+        jac[:, i] = (one_period(up) - one_period(down)) / (2.0 * eps)
+    return jac
+
+
+def test_smc_observer_error_dynamics_have_eigenvalues_inside_the_unit_circle() -> None:
+    # Predict-correct: the a-priori error obeys e[k+1] = A (I - L H) e[k]. Open loop, A
+    # has two eigenvalues on the unit circle (x under a closed valve, the constant d):
+    # the observer is what makes the error decay. Moduli 0.073, 0.939 (twice), 0.984.
+    p = preset().as_array()
+    obs = ModelObserver(p, DT, 1e-4, 5.0, 0.05, 4.5e-6, 300.0, 109.0)
+    a = _observer_transition(p)
+    h = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    assert np.abs(np.linalg.eigvals(a)).max() == pytest.approx(1.0, abs=1e-6)
+    moduli = np.sort(np.abs(np.linalg.eigvals(a @ (np.eye(4) - obs.gain @ h))))
+    assert moduli.max() < 1.0
+    assert moduli == pytest.approx([0.073, 0.939, 0.939, 0.984], abs=2e-3)
+
+
+def test_smc_observer_error_decays_at_the_rate_its_eigenvalues_give() -> None:
+    # The nonlinear observer, 0.1 mm and 1 mm/s off on a rig at rest: once the fast
+    # modes are gone its force-bias error shrinks by rho^200 over 200 samples, rho the
+    # spectral radius of A (I - L H) (within 5 %).
+    p = preset().as_array()
+    obs = ModelObserver(p, DT, 1e-4, 5.0, 0.05, 4.5e-6, 300.0, 109.0)
+    h = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    rho = np.abs(np.linalg.eigvals(_observer_transition(p) @ (np.eye(4) - obs.gain @ h))).max()
+    x0 = np.array([PAPER_OFFSET_M])
+    p0 = np.array([equilibrium_pressure(PAPER_OFFSET_M, p)])
+    obs.correct(x0, p0)
+    obs.predict(np.zeros(1))
+    obs.z[0, 0] += 1e-4
+    obs.z[0, 1] += 1e-3
+    bias = {}
+    for k in range(1, 401):
+        d = obs.correct(x0, p0)[3]
+        obs.predict(np.zeros(1))
+        bias[k] = d[0]
+    assert abs(bias[400]) < 1e-2 * abs(bias[10])
+    assert bias[400] / bias[200] == pytest.approx(rho**200, rel=0.05)
 
 
 def test_smc_nominal_model_is_its_own() -> None:

@@ -183,8 +183,13 @@ def test_tables_show_the_paper_figure_and_the_ratio() -> None:
     assert "overshoot" in step_table(f)
 
 
-def test_pismc_reproduces_table_4_within_25_percent_at_lab_fidelity() -> None:
-    """Depends on the controllers' calibration (PISMC's G = 1e-3, docs/model.md)."""
+def test_calibration_regression_pismc_stays_within_25_percent_of_table_4_at_lab() -> None:
+    """A calibration regression, not a validation: PISMC's G = 1e-3 and the lab's 3.5 um
+    position noise were chosen so that these figures match Table 4 (docs/model.md,
+    ``python -m pam_gym.eval.calibration``). The test fails when a change moves the
+    calibrated bench away from the figures it was fitted to; it cannot tell whether the
+    model is right. The independent checks are the hand-computed figures
+    (tests/test_physics.py) and the LSODA agreement (tests/test_integrator.py)."""
     f = ev.evaluate(["pismc"], seeds=1, fidelity="lab", progress=False).set_index("experiment")
     assert (f["status"] == "ok").all(), f["error"].tolist()
     measured, paper = {}, {}
