@@ -182,7 +182,8 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     ``info`` (for scoring only; a controller must not read it), at reset and every step:
     ``t`` (s), ``x`` (true contraction, m), ``x_dot`` (m/s), ``pressure`` (true absolute
     chamber pressure, Pa), ``x_ref`` (m), ``voltage`` (the command applied over the last
-    period after clipping, V; 0 at reset).
+    period after clipping, V; 0 at reset), ``spool_voltage`` (the lagged spool opening at
+    ``t`` as the command that holds it, V; ``voltage`` for an ideal valve; 0 at reset).
 
     Attributes of the current episode: ``reference`` (the ``Reference``), ``params``
     (the ``PAMParams``) and ``lab`` (the ``LabConfig``).

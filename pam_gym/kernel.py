@@ -125,6 +125,7 @@ INFO_SLOTS: dict[str, int] = {
     "pressure": P,
     "x_ref": X_REF,
     "voltage": VOLTAGE,
+    "spool_voltage": U_SPOOL,  # the lagged spool opening (as a command, V) at t
 }
 #: The keys of ``info``, in order.
 INFO_KEYS: tuple[str, ...] = tuple(INFO_SLOTS)
@@ -161,7 +162,8 @@ def read_report(sim: np.ndarray) -> tuple[float, dict[str, float]]:
     """
     s = sim[:_N_REPORTED].tolist()  # Python floats: their repr is plain "nan", "1.25"
     return s[REWARD], {"t": s[TIME], "x": s[X], "x_dot": s[V], "pressure": s[P],
-                       "x_ref": s[X_REF], "voltage": s[VOLTAGE]}
+                       "x_ref": s[X_REF], "voltage": s[VOLTAGE],
+                       "spool_voltage": s[U_SPOOL]}
 
 
 def read_batch_report(out: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -171,8 +173,8 @@ def read_batch_report(out: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray
     rewards are the last row. Written out rather than looped over the table: the vector
     env calls it on every step (a test holds it to the table).
     """
-    return out[6], {"t": out[0], "x": out[1], "x_dot": out[2], "pressure": out[3],
-                    "x_ref": out[4], "voltage": out[5]}
+    return out[7], {"t": out[0], "x": out[1], "x_dot": out[2], "pressure": out[3],
+                    "x_ref": out[4], "voltage": out[5], "spool_voltage": out[6]}
 
 
 def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:
@@ -288,8 +290,8 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
     :param actions: (n,) float64 actions. :param done: (n,) bool; on entry the envs to
         reset, on exit whether each env terminated or truncated.
     :param out: (len(REPORT_SLOTS), n) float64, written: row r is slot REPORT_SLOTS[r]
-        (t, x, x_dot, pressure, x_ref, voltage, reward). :param terminated, truncated:
-        (n,) bool, written.
+        (t, x, x_dot, pressure, x_ref, voltage, spool_voltage, reward).
+    :param terminated, truncated: (n,) bool, written.
     :param status: (n,) int64, written: each env's status bits (0 for a reset).
     :param threads: numba threads to use, >= 1.
     :param numba_threads: ``numba.get_num_threads()`` of the calling thread if the caller

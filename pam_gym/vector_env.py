@@ -99,8 +99,8 @@ class PAMTrackVectorEnv(VectorEnv):
     Arguments are those of :class:`pam_gym.env.PAMTrackEnv` (whose docstring is the
     manual) plus ``num_envs``. Spaces are the scalar env's, batched: actions (n, 1) in
     [-1, 1], observations (n, 9) float32; rewards (n,) float64; ``info`` is a dict of
-    (n,) float64 arrays ``t``, ``x``, ``x_dot``, ``pressure``, ``x_ref``, ``voltage``
-    (SI units) with the usual all-True masks ``_t``, ``_x``, ... .
+    (n,) float64 arrays ``t``, ``x``, ``x_dot``, ``pressure``, ``x_ref``, ``voltage``,
+    ``spool_voltage`` (SI units) with the usual all-True masks ``_t``, ``_x``, ... .
 
     - Autoreset: NEXT_STEP. An env that terminated or truncated is reset by the next
       ``step`` call, which returns its first observation with reward 0 and

@@ -433,7 +433,8 @@ def test_any_action_sequence_keeps_pressure_between_atmosphere_and_supply(
 
 # --- the kernel's layout: sim slots, info fields, status bits ------------------------
 def test_info_keys_are_the_documented_ones_and_read_report_follows_info_slots():
-    assert INFO_KEYS == ("t", "x", "x_dot", "pressure", "x_ref", "voltage")  # the manual
+    assert INFO_KEYS == ("t", "x", "x_dot", "pressure", "x_ref", "voltage",
+                         "spool_voltage")  # the manual
     sim = np.arange(kernel.N_SIM, dtype=np.float64) * 1.5 + 0.25
     reward_value, info = kernel.read_report(sim)
     assert tuple(info) == INFO_KEYS
