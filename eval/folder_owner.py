@@ -51,11 +51,12 @@ KINDS: dict[str, str] = {
     "evaluation": "an evaluation (pam-eval without --robustness or --sweep)",
     "study": "a robustness study (pam-eval --robustness or --sweep)",
     "training": "a pam-train run (or a shipped policy)",
+    "calibration": "a calibration (pam-calibrate)",
 }
 """The kinds of folder, and how a message names them."""
 
 #: The kinds :func:`own_folder` writes (a training folder is pam-train's).
-_OWNABLE = ("evaluation", "study")
+_OWNABLE = ("evaluation", "study", "calibration")
 
 #: The files that tell a folder without a marker (written before it existed, or by
 #: pam-train), in the order they are looked for.
@@ -100,7 +101,7 @@ def own_folder(folder: str | os.PathLike[str], kind: str,
     """Hold ``folder`` (created) as its one writer, as ``kind`` (module docs).
 
     :param folder: the ``--out`` folder
-    :param kind: ``"evaluation"`` or ``"study"``
+    :param kind: ``"evaluation"``, ``"study"`` or ``"calibration"``
     :param command: what the owner file names as the holder's command (default: this
         process's command line)
     :raises FolderBusyError: another process holds it (the message names it)

@@ -1,4 +1,5 @@
-"""The console scripts ``pam-eval`` and ``pam-train``: Ctrl-C from the first moment.
+"""The console scripts (``pam-eval``, ``pam-train``, ``pam-calibrate``): Ctrl-C from the
+first moment.
 
 A console script imports its ``main`` before calling it, and ``pam_gym.eval`` takes
 most of a second to import (pandas, the harness). A Ctrl-C in that time would end in a
@@ -18,7 +19,7 @@ import importlib
 import signal
 import sys
 
-__all__ = ["pam_eval", "pam_train"]
+__all__ = ["pam_calibrate", "pam_eval", "pam_train"]
 
 
 def _run(prog: str, module: str) -> int:
@@ -41,3 +42,8 @@ def pam_eval() -> int:
 def pam_train() -> int:
     """The ``pam-train`` console script (:func:`pam_gym.baselines.train.main`)."""
     return _run("pam-train", "pam_gym.baselines.train")
+
+
+def pam_calibrate() -> int:
+    """The ``pam-calibrate`` console script (:func:`pam_gym.eval.calibrate.main`)."""
+    return _run("pam-calibrate", "pam_gym.eval.calibrate")

@@ -1,7 +1,7 @@
 """Optional dependencies ("extras") and the one hint that installs them.
 
 The core install (``pip install pam-gym``) runs the simulator, the classical controllers
-and ``pam-eval`` without torch. Two extras add the rest:
+and ``pam-eval`` without torch. Three extras add the rest:
 
 =========  ==============================  ===============================================
 extra      packages                        needed by
@@ -9,6 +9,7 @@ extra      packages                        needed by
 ``rl``     stable-baselines3, torch        the policy controllers (``ppo``, ``sac``,
                                            ``td3``), ``pam-train``
 ``ray``    ray                             ``pam-eval ... --executor ray``
+``tune``   optuna                          ``pam-calibrate``, ``pam-tune``
 =========  ==============================  ===============================================
 
 Every path that needs an extra calls :func:`require_extra` before it does anything else,
@@ -30,6 +31,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "install_command", "is_installed",
 EXTRAS: dict[str, tuple[str, ...]] = {
     "rl": ("stable_baselines3", "torch"),
     "ray": ("ray",),
+    "tune": ("optuna",),
 }
 _PIP_NAMES = {"stable_baselines3": "stable-baselines3"}
 
@@ -80,7 +82,7 @@ def missing_packages(extra: str) -> list[str]:
 def require_extra(extra: str, feature: str) -> None:
     """Make sure the packages of ``extra`` import, else say how to install them.
 
-    :param extra: ``"rl"`` or ``"ray"`` (see the module table).
+    :param extra: ``"rl"``, ``"ray"`` or ``"tune"`` (see the module table).
     :param feature: what needs them, for the message, e.g. ``"controller 'sac'"``.
     :raises MissingExtraError: a package is missing; the message is one line, e.g.
         ``controller 'sac' needs stable-baselines3 and torch, which are not installed:

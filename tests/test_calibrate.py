@@ -1,0 +1,105 @@
+"""pam-calibrate: its targets and objective, the candidate it builds, a resumable study,
+its outputs and its refusals."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from pam_gym.eval import calibrate as cal
+from pam_gym.eval.paper import TABLE4
+
+optuna = pytest.importorskip("optuna")
+
+
+def test_the_targets_are_table_4s_six_figures_and_the_steps_two_bounds() -> None:
+    labels = [t.label for t in cal.TARGETS]
+    assert labels == ["sine_0.5hz max_error_mm", "sine_1hz max_error_mm",
+                      "poly7 max_error_mm", "poly7_rest max_error_mm",
+                      "poly7_rest ss_error_mm", "step ss_error_mm",
+                      "step overshoot_mm", "step settling_time_s"]
+    assert cal.TARGETS[1].value == TABLE4["sine_1hz"].max_error_mm == 1.9
+    assert [t.kind for t in cal.TARGETS[-2:]] == ["at_most", "at_most"]
+
+
+def test_a_match_target_costs_its_squared_log_ratio_and_a_bound_only_beyond_it() -> None:
+    match = cal.Target("poly7", "max_error_mm", 0.37, "match")
+    assert match.cost(0.37) == 0.0
+    assert match.cost(0.37 * 1.25) == pytest.approx(math.log(1.25) ** 2)
+    assert match.cost(0.37 / 1.25) == pytest.approx(math.log(1.25) ** 2)
+    bound = cal.Target("step", "overshoot_mm", 0.1, "at_most")
+    assert bound.cost(0.0) == bound.cost(0.1) == 0.0
+    assert bound.cost(0.93) == pytest.approx(math.log(9.3) ** 2)  # 4.98
+    never = cal.Target("step", "settling_time_s", 0.5, "at_most")
+    assert never.cost(math.nan) == pytest.approx(math.log(100.0) ** 2)
+
+
+def test_the_objective_is_the_mean_of_the_eight_costs() -> None:
+    measured = {t.label: t.value for t in cal.TARGETS}
+    assert cal.objective(measured) == 0.0
+    measured["step overshoot_mm"] = 0.93
+    assert cal.objective(measured) == pytest.approx(math.log(9.3) ** 2 / 8)
+
+
+def test_a_candidate_sets_the_plant_the_noise_and_pismcs_g_in_si_units() -> None:
+    plant, lab, gains = cal.candidate_setup(
+        {"c": 0.5, "k": 12.0, "mu": 2.0, "Cf": 0.6, "G": 2e-3, "position_noise": 4.0},
+        "lab", None)
+    assert (plant.c, plant.k, plant.mu, plant.Cf) == (500.0, 12000.0, 2e-3, 0.6)
+    assert lab.position_noise_m == pytest.approx(4e-6)
+    assert gains == {"gain_v_per_m_s3": 2e-3}
+    assert cal.shipped_values("lab", None) == pytest.approx(
+        {"c": 1.31, "k": 9.5, "mu": 1.51, "Cf": 0.5898, "G": 1e-3, "position_noise": 3.5})
+    with pytest.raises(ValueError, match="'damping'"):
+        cal.candidate_setup({"damping": 1.0}, "lab", None)
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    db = tmp_path_factory.mktemp("cal") / "cal.db"
+    storage = f"sqlite:///{db}"
+    first = cal.calibrate("lab", trials=2, seeds=1, storage=storage)
+    resumed = cal.calibrate("lab", trials=3, seeds=1, storage=storage)
+    return first, resumed
+
+
+def test_the_first_trial_is_the_shipped_plant_and_a_study_resumes(small_study) -> None:
+    first, resumed = small_study
+    assert len(first.trials) == 2 and len(resumed.trials) == 3
+    row0 = resumed.trials.iloc[0]
+    assert row0["params_c"] == 1.31 and row0["params_G"] == 1e-3
+    assert row0["value"] == pytest.approx(first.shipped_j)
+    assert resumed.best_j <= first.best_j <= first.shipped_j
+    assert list(resumed.residuals["target"]) == [t.label for t in cal.TARGETS]
+
+
+def test_the_command_writes_its_files_and_refuses_another_kinds_folder(tmp_path, capsys
+                                                                         ) -> None:
+    out = tmp_path / "cal"
+    code = cal.main(["--fidelity", "ideal", "--trials", "1", "--seeds", "1",
+                     "--out", str(out)])
+    assert code == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["trials"] == 1 and set(doc["calibrated"]) == {q.name for q in cal.SPACE}
+    assert doc["command"].startswith("pam-calibrate --fidelity ideal")
+    for name in ("residuals.csv", "residuals.md", "trials.csv"):
+        assert (out / name).is_file()
+    results = tmp_path / "eval"
+    results.mkdir()
+    (results / "results.csv").write_text("controller\n")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        cal.main(["--fidelity", "ideal", "--trials", "1", "--seeds", "1",
+                  "--out", str(results)])
+    assert stop.value.code == 2 and "evaluation" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["--trials", "0"], ["--seeds", "0"],
+                                  ["--fidelity", "hardware"], ["--params", "nope"]])
+def test_bad_flags_exit_2_with_one_line(argv, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        cal.main(argv)
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.count("\n") == 1
