@@ -289,7 +289,8 @@ class Calibration:
 def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_TRIALS,
               seeds: int = DEFAULT_SEEDS, sampler_seed: int = 0, storage: str | None = None,
               study_name: str = "pam-calibrate",
-              on_trial: Callable[[int, float], None] | None = None) -> Calibration:
+              on_trial: Callable[[int, float], None] | None = None,
+              free: Sequence[str] | None = None) -> Calibration:
     """Fit :data:`SPACE` to :data:`TARGETS` with Optuna's TPE (module docs).
 
     :param fidelity: the rig tier the plant runs at (its other elements as they ship)
@@ -300,7 +301,9 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
     :param storage: an Optuna storage URL (``sqlite:///calibration.db``) or None (memory)
     :param study_name: the study's name in ``storage``
     :param on_trial: called after each trial with (trial number, J)
-    :raises ValueError: trials or seeds below 1
+    :param free: the quantities searched (names of :data:`SPACE`; None: all); the others
+        keep their shipped values
+    :raises ValueError: trials or seeds below 1, or an unknown or repeated quantity
     """
     from pam_gym.extras import require_extra
 
@@ -309,17 +312,24 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
     for name, value in (("trials", trials), ("seeds", seeds)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} = {value!r} must be an integer >= 1")
+    names = [q.name for q in SPACE]
+    free = names if free is None else list(free)
+    if not free or len(set(free)) != len(free) or set(free) - set(names):
+        raise ValueError(f"free = {free!r} must name each searched quantity once, out of "
+                         f"{names}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=sampler_seed)
     study = optuna.create_study(study_name=study_name, storage=storage, sampler=sampler,
                                 direction="minimize", load_if_exists=True)
     shipped = shipped_values(fidelity, params)
     if not study.trials:
-        study.enqueue_trial(shipped)
+        study.enqueue_trial({k: v for k, v in shipped.items() if k in free})
 
     def run(trial: Any) -> float:
-        values = {q.name: trial.suggest_float(q.name, q.low, q.high, log=q.log and q.low > 0)
-                  for q in SPACE}
+        values = dict(shipped)
+        values.update({q.name: trial.suggest_float(q.name, q.low, q.high,
+                                                   log=q.log and q.low > 0)
+                       for q in SPACE if q.name in free})
         try:
             j = objective(measure(values, fidelity, params, seeds))
         except (RuntimeError, ValueError) as err:
@@ -332,7 +342,8 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
     done = sum(t.state.is_finished() for t in study.trials)
     if trials > done:
         study.optimize(run, n_trials=trials - done)
-    best = {k: float(v) for k, v in study.best_params.items()}
+    best = dict(shipped)
+    best.update({k: float(v) for k, v in study.best_params.items()})
     m_best = measure(best, fidelity, params, seeds)
     m_shipped = measure(shipped, fidelity, params, seeds)
     table = study.trials_dataframe(attrs=("number", "value", "params", "state"))
@@ -388,6 +399,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "interrupted calibration continues where it stopped")
     parser.add_argument("--study-name", default="pam-calibrate",
                         help="the study's name in --storage (default pam-calibrate)")
+    parser.add_argument("--free", default=None,
+                        help="comma-separated quantities to search (default all: "
+                             + ",".join(q.name for q in SPACE) + "); the others keep "
+                             "their shipped values")
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for calibration.json, residuals.csv/.md, trials.csv")
     args = parser.parse_args(argv)
@@ -403,9 +418,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         resolve_fidelity(args.fidelity), resolve_params(args.params)
     except (TypeError, ValueError) as err:
         parser.error(str(err))
+    free = None if args.free is None else [n.strip() for n in args.free.split(",")]
+    names = [q.name for q in SPACE]
+    if free is not None and (not all(free) or len(set(free)) != len(free)
+                             or set(free) - set(names)):
+        parser.error(f"--free {args.free!r}: must list quantities of {','.join(names)}, "
+                     "each once, e.g. --free c,k,mu,Cf")
     from pam_gym.eval.folder_owner import own_folder
 
     meta = {"fidelity": args.fidelity, "params": args.params, "trials": args.trials,
+            "free": free or names,
             "seeds": args.seeds, "sampler_seed": args.sampler_seed,
             "command": shlex.join(["pam-calibrate", *(sys.argv[1:] if argv is None
                                                       else argv)])}
@@ -421,7 +443,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def run() -> int:
         result = calibrate(args.fidelity, args.params, args.trials, args.seeds,
-                           args.sampler_seed, args.storage, args.study_name, progress)
+                           args.sampler_seed, args.storage, args.study_name, progress,
+                           free)
         print(f"{args.fidelity} tier, PISMC at the paper's gains, seeds 0-{args.seeds - 1}, "
               f"{args.trials} trials: J {result.shipped_j:.4f} shipped -> "
               f"{result.best_j:.4f} calibrated")

@@ -96,7 +96,16 @@ def test_the_command_writes_its_files_and_refuses_another_kinds_folder(tmp_path,
     assert stop.value.code == 2 and "evaluation" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv", [["--trials", "0"], ["--seeds", "0"],
+def test_only_the_free_quantities_move(tmp_path) -> None:
+    result = cal.calibrate("ideal", trials=2, seeds=1, free=["c", "k"])
+    assert set(result.trials.filter(like="params_").columns) == {"params_c", "params_k"}
+    for name in ("mu", "Cf", "G", "position_noise"):
+        assert result.best[name] == result.shipped[name]
+    with pytest.raises(ValueError, match="free"):
+        cal.calibrate("ideal", trials=1, seeds=1, free=["c", "c"])
+
+
+@pytest.mark.parametrize("argv", [["--trials", "0"], ["--seeds", "0"], ["--free", "c,damping"],
                                   ["--fidelity", "hardware"], ["--params", "nope"]])
 def test_bad_flags_exit_2_with_one_line(argv, capsys) -> None:
     with pytest.raises(SystemExit) as stop:
