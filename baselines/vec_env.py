@@ -1,0 +1,346 @@
+"""An SB3 ``VecEnv`` over the native vector env: n rigs, one compiled step, one process.
+
+:class:`NativeVecEnv` is to :class:`pam_gym.vector_env.PAMTrackVectorEnv` what SB3's
+``DummyVecEnv`` is to n scalar ``PAM-Track-v0`` envs, with the same numbers: made with
+the same env arguments and seeded the same way (``seed(s)``: env i gets ``s + i``), it
+returns bit for bit the observations, rewards, dones and ``infos`` of
+``DummyVecEnv([lambda: gym.make("PAM-Track-v0", **kwargs)] * n)`` (one factory per env)
+given the same actions, over any number of autoresets. So an agent trains to the same
+weights on either (``tests/test_vec_env_sb3.py`` checks both), only faster: one
+compiled call steps every env instead of a Python loop over n envs.
+
+SB3's conventions, as ``DummyVecEnv`` of SB3 2.x keeps them:
+
+- ``reset()`` returns the observations only. The seeds come from ``seed(s)`` (kept in
+  ``_seeds``, used by the next ``reset()`` only) and the options from
+  ``set_options({"reference": r})`` (per env, kept for later episodes as the scalar
+  env keeps them); ``reset_infos`` holds each env's reset ``info``.
+- ``step_async(actions)`` / ``step_wait()`` return ``(obs, rewards, dones, infos)``:
+  rewards float32, ``dones = terminated | truncated``, ``infos`` a list of one dict per
+  env (the scalar env's ``info``: ``t``, ``x``, ... as Python floats) with
+  ``"TimeLimit.truncated"`` (truncated and not terminated) on every step.
+- Autoreset in the same step (SB3's rule): an env whose episode ended returns the first
+  observation of its next episode, with the last one in
+  ``infos[i]["terminal_observation"]``, and the reward and ``info`` of its last step.
+  The native env resets an env on the step AFTER it ended (Gymnasium's NEXT_STEP mode,
+  that step ignoring its action); here the ended envs are reset right away instead,
+  drawing their next episode from their own generator exactly as the scalar env's
+  ``reset()`` does, so no step is lost and every action counts.
+
+The rest of the ``VecEnv`` interface acts on the one native env: ``get_attr`` gives each
+env's ``reference``, ``params`` and ``lab`` (the scalar env's attribute names), its
+``observation_space`` and ``action_space`` (one env's), and otherwise the native env's
+attribute, the same for every index; ``set_attr`` and ``env_method`` act on the native
+env once, for all envs (a subset of indices is refused: the envs are one object);
+``env_is_wrapped`` is False (no Gymnasium wrappers); ``render`` tiles the frames of the
+first :data:`pam_gym.vector_env.MAX_RENDERED_ENVS` envs (``render_mode="rgb_array"``).
+
+Wrap it as any VecEnv: ``VecMonitor`` for episode statistics (``DummyVecEnv`` users get
+them from a ``Monitor`` per env), ``VecNormalize``, ``VecCheckNan``. Under rl-zoo3,
+:func:`native_vec_env` is a ``vec_env_wrapper`` that swaps the ``DummyVecEnv`` rl-zoo3
+builds for this one (docs/rl.md).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
+
+from pam_gym.episode import draw_episode
+from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batch
+from pam_gym.observation import OBS_SIZE
+from pam_gym.vector_env import PAMTrackVectorEnv
+
+__all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env"]
+
+#: ``get_attr`` names that differ per env: the scalar env's attribute -> the native
+#: env's list of them.
+_PER_ENV_ATTRS = {"reference": "references", "params": "plants", "lab": "labs"}
+#: ``get_attr`` names answered with one env's space (the scalar env's, as DummyVecEnv).
+_SINGLE_SPACES = {"observation_space": "single_observation_space",
+                  "action_space": "single_action_space"}
+#: Methods ``env_method`` refuses: the VecEnv's own reset and step drive the envs.
+_DRIVING_METHODS = ("reset", "step")
+
+
+class _SameStepVectorEnv(PAMTrackVectorEnv):
+    """The native vector env, plus :meth:`reset_ended`: reset the envs that ended now.
+
+    The native env resets an ended env at the start of its next ``step`` (NEXT_STEP);
+    :meth:`reset_ended` does the same work at once for those envs only: draws each one's
+    next episode from its own generator (:func:`pam_gym.episode.draw_episode`, as the
+    native and the scalar env do) and runs the kernel's reset on them
+    (:func:`pam_gym.kernel.step_batch` with their done flags set, the native env's own
+    reset path), leaving every other env untouched.
+    """
+
+    def reset_ended(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Reset every env that ended on the last step.
+
+        :return: ``(idx, obs, info)``: the envs reset (int array), their first
+            observations (len(idx), 9) float32 and their reset ``info`` (arrays of
+            len(idx), SI units).
+        """
+        idx = np.flatnonzero(self._done)
+        for i in idx:
+            self._install(i, draw_episode(self._env_settings[i], self._ref_specs[i],
+                                          self._rngs[i], self._noise[i]))
+        m = idx.size
+        sims = self._sims[idx]
+        obs = np.empty((m, OBS_SIZE), dtype=np.float32)
+        out = np.empty((len(REPORT_SLOTS), m))
+        done = np.ones(m, dtype=bool)  # on entry: reset these
+        step_batch(sims, self._params[idx], self._breaks[idx], self._coefs[idx],
+                   self._sines[idx], self._sizes[idx], self._noise[idx], obs, np.zeros(m),
+                   done, out, np.empty(m, dtype=bool), np.empty(m, dtype=bool),
+                   np.empty(m, dtype=np.int64), 1)
+        self._sims[idx] = sims
+        self._done[idx] = False
+        self._n_done = 0
+        _, info = read_batch_report(out)
+        for k, i in enumerate(idx[idx < self._n_rendered]):
+            self._traces[i].clear()
+            self._traces[i].push(float(info["t"][k]), float(info["x"][k]),
+                                 float(info["x_ref"][k]))
+        return idx, obs, info
+
+
+def _info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """One scalar-env ``info`` dict (Python floats) per env, from the batched ``info``."""
+    columns = [info[key].tolist() for key in INFO_KEYS]
+    return [dict(zip(INFO_KEYS, values, strict=True)) for values in zip(*columns, strict=True)]
+
+
+class NativeVecEnv(VecEnv):
+    """``num_envs`` ``PAM-Track-v0`` rigs as one SB3 ``VecEnv`` (see the module docs).
+
+    :param num_envs: number of envs, >= 1.
+    :param env_kwargs: the arguments of ``gym.make("PAM-Track-v0", ...)`` (``reference``,
+        ``fidelity``, ``params``, ``control_hz``, ``randomize``, ``render_mode``,
+        ``reward_weights``, ``random_duration_s``) and the native env's ``num_threads``;
+        each env gets them all, as each scalar env of a ``DummyVecEnv`` would.
+    :raises ValueError: a bad ``num_envs`` or argument (the native env's checks).
+    """
+
+    def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
+        self.vector_env = _SameStepVectorEnv(num_envs=num_envs, **env_kwargs)
+        #: The reference each env keeps for its later episodes (for per-env options).
+        self._references: list[Any] = [env_kwargs.get("reference", "random")] * num_envs
+        self._actions: np.ndarray | None = None
+        super().__init__(int(num_envs), self.vector_env.single_observation_space,
+                         self.vector_env.single_action_space)
+
+    # --- reset and step -----------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Reset every env with the seeds of ``seed()`` and the options of
+        ``set_options()`` (each used once), as ``DummyVecEnv.reset``.
+
+        :return: observations (num_envs, 9) float32.
+        :raises ValueError: seeds given for some envs but not others (the native env
+            seeds every env or none: call ``seed(s)``), or unknown options.
+        """
+        seeds = list(self._seeds)
+        given = [s is not None for s in seeds]
+        if any(given) and not all(given):
+            missing = [i for i, g in enumerate(given) if not g]
+            raise ValueError(f"seeds are set for some envs but not for env(s) {missing[:5]}; "
+                             "the native vector env seeds every env or none: call "
+                             "seed(s) (env i gets s + i) or set no seed")
+        options, references = self._reset_options_for_native()
+        obs, info = self.vector_env.reset(seed=seeds if all(given) else None,
+                                          options=options)
+        self._references = references
+        self.reset_infos = _info_dicts(info)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def _reset_options_for_native(self) -> tuple[dict[str, Any] | None, list[Any]]:
+        """The native env's reset options for the per-env ``_options``, and each env's
+        reference after the reset."""
+        if not any(self._options):
+            return None, self._references
+        unknown = sorted({key for opt in self._options for key in opt} - {"reference"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; PAM-Track-v0 takes only "
+                             "{'reference': id or Reference}")
+        references = [opt.get("reference", ref)
+                      for opt, ref in zip(self._options, self._references, strict=True)]
+        return {"reference": references}, references
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Keep the actions, (num_envs, 1) or (num_envs,), for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step every env (one compiled call) and reset those that ended (module docs).
+
+        :return: ``(obs, rewards, dones, infos)``: (num_envs, 9) float32, (num_envs,)
+            float32, (num_envs,) bool, a list of num_envs dicts.
+        :raises ResetNeeded: before the first ``reset()``. :raises ValueError, TypeError:
+            bad actions (nothing is stepped). :raises SimulationError: a non-finite state.
+        """
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(actions); call step(actions)")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, info = self.vector_env.step(actions)
+        dones = terminated | truncated
+        infos = _info_dicts(info)
+        for entry, cut in zip(infos, (truncated & ~terminated).tolist(), strict=True):
+            entry["TimeLimit.truncated"] = cut
+        if dones.any():
+            idx, first_obs, reset_info = self.vector_env.reset_ended()
+            for i in idx:
+                infos[i]["terminal_observation"] = obs[i].copy()
+            obs[idx] = first_obs
+            for i, entry in zip(idx, _info_dicts(reset_info), strict=True):
+                self.reset_infos[i] = entry
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Release the native env's renderers."""
+        self.vector_env.close()
+
+    # --- attributes and methods -----------------------------------------------------------
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
+        """The indices as a checked list of env numbers."""
+        out = list(self._get_indices(indices))
+        for i in out:
+            if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not (
+                0 <= i < self.num_envs
+            ):
+                raise IndexError(f"env index {i!r} is not in [0, {self.num_envs}); pass None, "
+                                 "an int or a list of them")
+        return [int(i) for i in out]
+
+    def _all_envs(self, indices: VecEnvIndices, what: str) -> list[int]:
+        """The indices, which must cover every env (the native env is one object)."""
+        idx = self._indices(indices)
+        if sorted(set(idx)) != list(range(self.num_envs)):
+            raise ValueError(f"{what} with indices {idx[:5]}{'...' if len(idx) > 5 else ''}: "
+                             "the native vector env's envs are one object, so it acts on all "
+                             "of them at once; pass indices=None")
+        return idx
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Each env's ``reference``, ``params`` or ``lab`` (current episode), one env's
+        ``observation_space`` or ``action_space``, else the native env's attribute.
+
+        :raises AttributeError: the native env has no such attribute.
+        """
+        idx = self._indices(indices)
+        if attr_name in _PER_ENV_ATTRS:
+            values = getattr(self.vector_env, _PER_ENV_ATTRS[attr_name])
+            return [values[i] for i in idx]
+        value = getattr(self.vector_env, _SINGLE_SPACES.get(attr_name, attr_name))
+        return [value for _ in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the native env (for all envs; ``indices`` must be all).
+
+        :raises ValueError: a subset of the envs, or a per-env attribute (``reference``:
+            use ``set_options``; ``params``, ``lab``: make the env with them).
+        """
+        self._all_envs(indices, "set_attr")
+        if attr_name in _PER_ENV_ATTRS or attr_name in _SINGLE_SPACES:
+            raise ValueError(f"set_attr({attr_name!r}) would not change the envs; pass the "
+                             "reference with set_options({'reference': r}) before reset(), "
+                             "and params or fidelity when making the env")
+        setattr(self.vector_env, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        """Call a method of the native env once; its result is given for each index.
+
+        :raises ValueError: ``reset`` or ``step`` (use the VecEnv's own), or a subset of
+            the envs.
+        """
+        if method_name in _DRIVING_METHODS:
+            raise ValueError(f"env_method({method_name!r}): call the VecEnv's own "
+                             f"{method_name}() instead; it drives every env")
+        idx = self._all_envs(indices, f"env_method({method_name!r})")
+        result = getattr(self.vector_env, method_name)(*method_args, **method_kwargs)
+        return [result for _ in idx]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """False for every env: the native env has no Gymnasium wrappers."""
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Frames (uint8 (400, 720, 3)) of the first ``MAX_RENDERED_ENVS`` envs."""
+        if self.render_mode != "rgb_array":
+            warnings.warn(f"The render mode is {self.render_mode}, but get_images() needs "
+                          "'rgb_array'; make the env with render_mode='rgb_array'",
+                          stacklevel=2)
+            return [None for _ in range(self.num_envs)]
+        return list(self.vector_env.render())
+
+
+def make_native_vec_env(n_envs: int, seed: int | None = None,
+                        env_kwargs: dict[str, Any] | None = None,
+                        monitor_file: str | Path | None = None) -> VecMonitor:
+    """SB3's ``make_vec_env`` for the native env: a :class:`NativeVecEnv` in a ``VecMonitor``.
+
+    The same envs, seeds and episode statistics as
+    ``make_vec_env(PAM-Track-v0, n_envs, seed, env_kwargs)`` (a ``Monitor`` per scalar env
+    in a ``DummyVecEnv``), in one process and one compiled step.
+
+    :param n_envs: number of envs. :param seed: env i gets ``seed + i`` at the first
+        reset (None: fresh entropy). :param env_kwargs: ``gym.make`` arguments.
+    :param monitor_file: ``VecMonitor``'s csv file, or None for none.
+    """
+    venv = NativeVecEnv(n_envs, **(env_kwargs or {}))
+    if seed is not None:
+        venv.seed(seed)
+    return VecMonitor(venv, filename=None if monitor_file is None else str(monitor_file))
+
+
+def native_vec_env(venv: VecEnv) -> VecEnv:
+    """rl-zoo3's ``vec_env_wrapper``: the native env in place of rl-zoo3's ``DummyVecEnv``.
+
+    rl-zoo3 builds its envs with ``make_vec_env`` (a ``DummyVecEnv`` of scalar envs, each
+    in a ``Monitor``) and then applies ``vec_env_wrapper``. This one reads the env
+    arguments (the ``gym.make`` kwargs in each env's spec), the seeds that
+    ``make_vec_env`` set for the first reset and the ``Monitor`` log folder, closes the
+    scalar envs and returns a :class:`NativeVecEnv` of as many envs, with the same
+    arguments and seeds, in a ``VecMonitor`` writing ``<log folder>/native.monitor.csv``
+    (rl-zoo3's per-env ``<i>.monitor.csv`` stay with their header only).
+
+    :param venv: the ``DummyVecEnv`` of ``PAM-Track-v0`` envs rl-zoo3 made.
+    :raises TypeError: not a ``DummyVecEnv`` of ``PAM-Track-v0`` envs of one set of
+        arguments.
+    """
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from pam_gym.registration import ENV_ID
+
+    if not isinstance(venv, DummyVecEnv):
+        raise TypeError(f"native_vec_env wraps rl-zoo3's DummyVecEnv, not "
+                        f"{type(venv).__name__}; use rl-zoo3's default --vec-env dummy")
+    specs = [env.unwrapped.spec for env in venv.envs]
+    if any(spec is None or spec.id != ENV_ID for spec in specs):
+        raise TypeError(f"native_vec_env replaces {ENV_ID} envs only; these are "
+                        f"{sorted({getattr(s, 'id', None) for s in specs}, key=str)}")
+    kwargs = dict(specs[0].kwargs)
+    if any(spec.kwargs != kwargs for spec in specs):
+        raise TypeError("native_vec_env needs every env made with the same arguments")
+    seeds = list(venv._seeds)
+    folder = None
+    env0 = venv.envs[0]
+    while env0 is not None and not isinstance(env0, Monitor):
+        env0 = getattr(env0, "env", None)
+    writer = getattr(env0, "results_writer", None)
+    if writer is not None:
+        folder = Path(writer.file_handler.name).parent
+    venv.close()
+    native = NativeVecEnv(venv.num_envs, **kwargs)
+    if all(s is not None for s in seeds):
+        native._seeds = seeds
+    return VecMonitor(native, filename=None if folder is None else str(folder / "native"))
