@@ -265,13 +265,53 @@ def store_action(out: np.ndarray, i: int, u_v: float, u_max_v: float, low: float
 
 
 # --- gains ----------------------------------------------------------------------------------
-def gain(default: Any, unit: str, constraint: str = "positive", doc: str = "") -> Any:
+def gain(default: Any, unit: str, constraint: str = "positive", doc: str = "",
+         tune: tuple[float, float] | None = None, log: bool = True) -> Any:
     """A gain field: ``constraint`` is ``positive`` (> 0), ``nonnegative`` (>= 0),
     ``positive_or_inf`` (> 0, ``math.inf`` allowed: "switched off") or ``bool``; ``unit``
-    and ``doc`` go into error messages and docs."""
-    return dataclasses.field(
-        default=default, metadata={"unit": unit, "constraint": constraint, "doc": doc}
-    )
+    and ``doc`` go into error messages and docs.
+
+    ``tune`` is the range ``pam-tune`` searches (:mod:`pam_gym.eval.tune`), in ``unit``:
+    ``(low, high)``, log-uniform with ``log=True`` (the default: gains span decades, and
+    ``low`` must then be > 0), uniform with ``log=False``. A bool gain is a structural
+    switch and is searched only when declared with ``tune=(False, True)``. ``None`` (the
+    default): the gain is not tuned and keeps its default. The range must be finite, hold
+    the default and meet the constraint; anything else is a ``ValueError`` here, when the
+    controller's module is imported.
+    """
+    metadata: dict[str, Any] = {"unit": unit, "constraint": constraint, "doc": doc}
+    if tune is not None:
+        metadata["tune"] = _check_tune_range(default, unit, constraint, tune, log)
+        metadata["log"] = bool(log) and constraint != "bool"
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def _check_tune_range(default: Any, unit: str, constraint: str, tune: Any,
+                      log: bool) -> tuple[Any, Any]:
+    """``tune`` as a checked ``(low, high)`` pair (see :func:`gain`)."""
+    if constraint == "bool":
+        if tuple(tune) != (False, True) or not all(isinstance(v, bool) for v in tune):
+            raise ValueError(f"tune = {tune!r} of a bool gain must be (False, True): a "
+                             "switch is searched over both values or not at all (tune=None)")
+        return (False, True)
+    try:
+        low, high = (float(v) for v in tune)
+    except (TypeError, ValueError):
+        raise ValueError(f"tune = {tune!r} must be a pair (low, high) of numbers in "
+                         f"{unit}, or None (not tuned)") from None
+    where = f"tune = ({low:g}, {high:g}) {unit}"
+    if not (math.isfinite(low) and math.isfinite(high) and low < high):
+        raise ValueError(f"{where}: must be finite with low < high")
+    if log and low <= 0.0:
+        raise ValueError(f"{where}: a log-uniform range needs low > 0; raise low or pass "
+                         "log=False")
+    floor_ok = low > 0.0 if constraint in ("positive", "positive_or_inf") else low >= 0.0
+    if not floor_ok:
+        raise ValueError(f"{where}: reaches values the constraint {constraint!r} refuses")
+    if not low <= float(default) <= high:
+        raise ValueError(f"{where}: must hold the default {default!r} (the search starts "
+                         "there)")
+    return (low, high)
 
 def validate_gains(gains: Any) -> None:
     """Check every field of a gains dataclass against its declared constraint.

@@ -98,11 +98,14 @@ def _pid_step(obs: np.ndarray, st: np.ndarray, k: np.ndarray, out: np.ndarray) -
 class PIDGains:
     """PID gains, SI: the error in m, the command in V."""
 
-    kp: float = gain(2400.0, "V/m", doc="proportional gain (2400 V/m = 2.4 V/mm)")
-    ki: float = gain(4.0e4, "V/(m s)", "nonnegative", doc="integral gain")
-    kd: float = gain(44.0, "V/(m/s)", "nonnegative", doc="derivative gain")
-    kv: float = gain(17.0, "V/(m/s)", "nonnegative", doc="velocity feedforward gain")
-    derivative_cutoff_hz: float = gain(50.0, "Hz", doc="derivative low-pass cut-off")
+    kp: float = gain(2400.0, "V/m", doc="proportional gain (2400 V/m = 2.4 V/mm)",
+                     tune=(100.0, 3e4))
+    ki: float = gain(4.0e4, "V/(m s)", "nonnegative", doc="integral gain", tune=(100.0, 1e6))
+    kd: float = gain(44.0, "V/(m/s)", "nonnegative", doc="derivative gain", tune=(1.0, 1000.0))
+    kv: float = gain(17.0, "V/(m/s)", "nonnegative", doc="velocity feedforward gain",
+                     tune=(1.0, 100.0))
+    derivative_cutoff_hz: float = gain(50.0, "Hz", doc="derivative low-pass cut-off",
+                                       tune=(5.0, 400.0))
 
 
 class PID(BaseBatchController):

@@ -150,14 +150,20 @@ def _pismc_step(obs: np.ndarray, st: np.ndarray, k: np.ndarray, out: np.ndarray)
 class PISMCGains:
     """The PISMC's settings: Table 3, with lambda squared as the paper uses it."""
 
-    lpf_cutoff_hz: float = gain(100.0, "Hz", doc="cut-off of the position low-pass (Table 3)")
+    lpf_cutoff_hz: float = gain(100.0, "Hz", doc="cut-off of the position low-pass (Table 3)",
+                                tune=(5.0, 400.0))
     lam: float = gain(
-        10.0, "sqrt(1/s)", doc="tuning number lambda; the law uses lambda^2 = 100 1/s"
+        10.0, "sqrt(1/s)", doc="tuning number lambda; the law uses lambda^2 = 100 1/s",
+        tune=(1.0, 40.0),
     )
-    phi: float = gain(0.025, "m/s^2", doc="boundary layer of sat(s/phi) (Table 3: 25 mm/s^2)")
-    eta: float = gain(0.05, "1/s", "nonnegative", doc="switching gain of eq 24 (Table 3)")
-    kp: float = gain(1.3, "dimensionless", "nonnegative", doc="proportional gain of eq 25")
-    ki: float = gain(0.125, "1/s", "nonnegative", doc="integral gain of eq 25")
+    phi: float = gain(0.025, "m/s^2", doc="boundary layer of sat(s/phi) (Table 3: 25 mm/s^2)",
+                      tune=(1e-4, 10.0))
+    eta: float = gain(0.05, "1/s", "nonnegative", doc="switching gain of eq 24 (Table 3)",
+                      tune=(1e-4, 10.0))
+    kp: float = gain(1.3, "dimensionless", "nonnegative", doc="proportional gain of eq 25",
+                     tune=(0.01, 100.0))
+    ki: float = gain(0.125, "1/s", "nonnegative", doc="integral gain of eq 25",
+                     tune=(1e-4, 100.0))
     gain_v_per_m_s3: float = gain(
         1e-3, "V/(m/s^3)", doc="G: converts u_SMC (m/s^3) to volts (docs/model.md)"
     )

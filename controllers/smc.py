@@ -384,17 +384,22 @@ def _smc_step(obs: np.ndarray, z: np.ndarray, st: np.ndarray, gain_matrix: np.nd
 class SMCGains:
     """Settings of the integral SMC (tuned as described in the module docstring)."""
 
-    lam: float = gain(80.0, "1/s", doc="surface bandwidth lambda, NOT squared")
-    k_switch: float = gain(200.0, "m/s^3", "nonnegative", doc="switching gain K")
-    phi: float = gain(0.2, "m/s^2", doc="boundary layer of sat(s/phi)")
+    lam: float = gain(80.0, "1/s", doc="surface bandwidth lambda, NOT squared",
+                      tune=(5.0, 500.0))
+    k_switch: float = gain(200.0, "m/s^3", "nonnegative", doc="switching gain K",
+                           tune=(1.0, 5000.0))
+    phi: float = gain(0.2, "m/s^2", doc="boundary layer of sat(s/phi)", tune=(1e-3, 20.0))
     observer_q_velocity_m_s: float = gain(
-        1e-4, "m/s", doc="observer: velocity process noise per sample, 1 sigma"
+        1e-4, "m/s", doc="observer: velocity process noise per sample, 1 sigma",
+        tune=(1e-6, 1e-2),
     )
     observer_q_pressure_pa: float = gain(
-        5.0, "Pa", doc="observer: pressure process noise per sample, 1 sigma"
+        5.0, "Pa", doc="observer: pressure process noise per sample, 1 sigma",
+        tune=(0.1, 500.0),
     )
     observer_q_force_n: float = gain(
-        0.05, "N", doc="observer: force-bias process noise per sample, 1 sigma"
+        0.05, "N", doc="observer: force-bias process noise per sample, 1 sigma",
+        tune=(1e-3, 10.0),
     )
     observer_position_std_m: float = gain(
         4.5e-6, "m", doc="observer: position reading noise, 1 sigma (lab: noise + quantum)"
