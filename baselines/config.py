@@ -6,21 +6,24 @@ id as top key, exactly as rl-zoo3 reads them, so the same file trains with
 --conf-file baselines/hyperparams/sac.yml``. The keys rl-zoo3 handles itself are taken
 out here the same way:
 
-==================  ===================================================================
-key                 meaning
-==================  ===================================================================
-``n_timesteps``     default training budget (``pam-train --timesteps`` overrides it)
-``n_envs``          number of training envs (a ``DummyVecEnv`` of scalar envs)
-``env_kwargs``      keyword arguments of ``gym.make("PAM-Track-v0", ...)``
-``normalize``       ``true``, ``false``, or a string/dict of ``VecNormalize`` kwargs
-                    (``"{'norm_obs': True, 'norm_reward': False}"``)
-``policy_kwargs``   a dict, or an expression string as rl-zoo3 writes them
-                    (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``), read as
-                    data by :mod:`pam_gym.baselines.safe_eval`, never executed
-``noise_type``      ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy), with
-``noise_std``       its standard deviation
-``lin_<x>``         a learning rate or clip range decaying linearly from x to 0
-==================  ===================================================================
+====================  ===================================================================
+key                   meaning
+====================  ===================================================================
+``n_timesteps``       default training budget (``pam-train --timesteps`` overrides it)
+``n_envs``            number of training envs (``pam-train --n-envs`` overrides it)
+``env_kwargs``        keyword arguments of ``gym.make("PAM-Track-v0", ...)``
+``normalize``         ``true``, ``false``, or a string/dict of ``VecNormalize`` kwargs
+                      (``"{'norm_obs': True, 'norm_reward': False}"``)
+``policy_kwargs``     a dict, or an expression string as rl-zoo3 writes them
+                      (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``), read as
+                      data by :mod:`pam_gym.baselines.safe_eval`, never executed
+``noise_type``        ``normal`` or ``ornstein-uhlenbeck`` action noise (off-policy), with
+``noise_std``         its standard deviation
+``lin_<x>``           a learning rate or clip range decaying linearly from x to 0
+``vec_env_wrapper``   only :data:`NATIVE_WRAPPER`, rl-zoo3's way to train on the native
+                      vector env (:mod:`pam_gym.baselines.vec_env`); pam-train uses that
+                      env anyway unless ``--vec-env dummy``
+====================  ===================================================================
 
 Everything else goes to the SB3 algorithm's constructor unchanged.
 """
@@ -41,6 +44,7 @@ __all__ = [
     "ALGOS",
     "ENV_ID",
     "HYPERPARAMS_DIR",
+    "NATIVE_WRAPPER",
     "ConfigError",
     "TrainConfig",
     "default_config_path",
@@ -54,10 +58,13 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 #: Keys that are not constructor arguments of the SB3 algorithm (handled here).
 _ZOO_KEYS = {"n_timesteps", "n_envs", "env_kwargs", "normalize", "noise_type", "noise_std",
-             "policy", "policy_kwargs"}
+             "policy", "policy_kwargs", "vec_env_wrapper"}
 #: rl-zoo3 keys this trainer does not implement.
-_UNSUPPORTED = {"env_wrapper", "vec_env_wrapper", "frame_stack", "callback",
-                "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs"}
+_UNSUPPORTED = {"env_wrapper", "frame_stack", "callback", "monitor_kwargs",
+                "replay_buffer_class", "replay_buffer_kwargs"}
+#: The one ``vec_env_wrapper`` a config may name: rl-zoo3 then trains on the native
+#: vector env (:func:`pam_gym.baselines.vec_env.native_vec_env`).
+NATIVE_WRAPPER = "pam_gym.baselines.vec_env.native_vec_env"
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -80,6 +87,8 @@ class TrainConfig:
     :param policy_kwargs: evaluated ``policy_kwargs``.
     :param algo_kwargs: the remaining constructor arguments (schedules still as given).
     :param noise: ``(noise_type, noise_std)`` or None.
+    :param native_wrapper: the file names :data:`NATIVE_WRAPPER` as rl-zoo3's
+        ``vec_env_wrapper`` (it asks for the native vector env).
     """
 
     algo: str
@@ -93,6 +102,7 @@ class TrainConfig:
     policy_kwargs: dict[str, Any]
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     noise: tuple[str, float] | None = None
+    native_wrapper: bool = False
 
     @property
     def policy_hz(self) -> float:
@@ -198,6 +208,10 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
             raise ConfigError(f"{path}: noise_type {kind!r} must be 'normal' or "
                               "'ornstein-uhlenbeck'")
         noise = (kind, float(hp.get("noise_std", 0.1)))
+    wrapper = hp.get("vec_env_wrapper")
+    if wrapper is not None and wrapper != NATIVE_WRAPPER:
+        raise ConfigError(f"{path}: vec_env_wrapper = {wrapper!r}; pam-train takes only "
+                          f"{NATIVE_WRAPPER!r} (the native vector env) or none")
     algo_kwargs = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
     if "train_freq" in algo_kwargs and isinstance(algo_kwargs["train_freq"], list):
         algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
@@ -214,7 +228,8 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
     return TrainConfig(algo=algo, path=path, raw=section, n_timesteps=n_timesteps,
                        n_envs=n_envs, env_kwargs=env_kwargs, normalize=normalize,
                        policy=str(hp.get("policy", "MlpPolicy")), policy_kwargs=policy_kwargs,
-                       algo_kwargs=algo_kwargs, noise=noise)
+                       algo_kwargs=algo_kwargs, noise=noise,
+                       native_wrapper=wrapper is not None)
 
 
 def linear_schedule(x0: float):  # noqa: ANN201 - SB3 takes any callable

@@ -5,12 +5,27 @@
     pam-train --algo sac --timesteps 200000 --seed 0 --out runs/sac0
     pam-train --algo ppo --out runs/ppo0 --tensorboard --eval-freq 50000
     pam-train --algo td3 --config my_td3.yml --out runs/td3x --force
+    pam-train --algo ppo --seeds 0-4 --out runs/ppo           # runs/ppo/seed_0 .. seed_4
+    pam-train --algo ppo --n-envs 64 --config ppo64.yml --out runs/ppo64
 
 The hyperparameters come from ``baselines/hyperparams/<algo>.yml`` (rl-zoo3 format,
 :mod:`pam_gym.baselines.config`) or ``--config``. The agent trains on the ``random`` reference
 family only, never on the five evaluation experiments; every ``--eval-freq`` steps it is
 scored deterministically on a fixed set of HELD-OUT random references (env seeds
 10000, 10001, ..., disjoint from the training envs' seeds ``seed .. seed + n_envs - 1``).
+
+The training envs are :class:`pam_gym.baselines.vec_env.NativeVecEnv` (the native vector
+env as an SB3 ``VecEnv``, in a ``VecMonitor``): one compiled step for all ``n_envs``
+envs. ``--vec-env dummy`` trains on SB3's ``DummyVecEnv`` of scalar envs (each in a
+``Monitor``) instead, as earlier versions did; both give the same trajectories bit for bit,
+so the same seed trains the same weights on either (only the logged episode returns
+differ, in the last digits: ``VecMonitor`` sums the float32 rewards SB3 passes on,
+``Monitor`` the env's float64 ones). ``--n-envs N`` overrides the config's ``n_envs``
+(PPO's rollout is ``n_steps * n_envs`` env steps: scale ``n_steps`` to keep it).
+
+``--seeds 0-4`` (a range, a list ``0,3,7``, or both ``0-2,5``) trains one run per seed,
+one after another, into ``--out/seed_<s>``; every seed folder is checked before the
+first run starts, each under the rules below, and nothing else in ``--out`` is touched.
 
 Written to ``--out``:
 
@@ -99,8 +114,9 @@ from pam_gym.cli_args import (
 )
 from pam_gym.extras import MissingExtraError, require_extra
 
-__all__ = ["HELD_OUT_SEED", "MAX_EVAL_EPISODES", "RUN_MARKER", "RunResult", "held_out_scores",
-           "main", "train"]
+__all__ = ["HELD_OUT_SEED", "MAX_EVAL_EPISODES", "MAX_N_ENVS", "MAX_SEEDS", "RUN_MARKER",
+           "VEC_ENVS", "RunResult", "held_out_scores", "main", "parse_seeds", "seed_folder",
+           "train", "train_seeds"]
 
 PROG = "pam-train"
 #: The file a run writes first into its folder: the proof, with the model card, that
@@ -115,6 +131,13 @@ HELD_OUT_SEED = 10_000
 #: The most ``--eval-episodes``: each is a whole random reference, run at every
 #: evaluation, and the model card lists their seeds.
 MAX_EVAL_EPISODES = 1000
+#: The most training envs ``--n-envs`` takes (the native vector env's arrays grow with it).
+MAX_N_ENVS = 4096
+#: The most seeds one ``--seeds`` runs (one after another): a typo such as ``0-1000``
+#: would otherwise queue a thousand trainings.
+MAX_SEEDS = 100
+#: ``--vec-env`` choices: the native vector env (default) or SB3's DummyVecEnv.
+VEC_ENVS: tuple[str, ...] = ("native", "dummy")
 
 
 def _parser() -> ArgumentParser:
@@ -124,9 +147,20 @@ def _parser() -> ArgumentParser:
     p.add_argument("--timesteps", type=int_at_least(1), default=None, metavar="N",
                    help="env steps to train, 1 to 2^63 - 1 (default: n_timesteps of the "
                    "config)")
-    p.add_argument("--seed", type=seed, default=0, metavar="S",
-                   help="seeds torch, numpy, the algorithm and the training envs (default "
-                   f"0; seed + n_envs <= {HELD_OUT_SEED}, the held-out references' seeds)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=seed, default=0, metavar="S",
+                       help="seeds torch, numpy, the algorithm and the training envs "
+                       f"(default 0; seed + n_envs <= {HELD_OUT_SEED}, the held-out "
+                       "references' seeds)")
+    seeds.add_argument("--seeds", type=_seed_list, default=None, metavar="LIST",
+                       help="one run per seed, one after another, into OUT/seed_<s>: a "
+                       f"range 0-4, a list 0,3,7 or both 0-2,5 (at most {MAX_SEEDS} seeds)")
+    p.add_argument("--n-envs", type=int_at_least(1, MAX_N_ENVS), default=None, metavar="N",
+                   help=f"training envs, 1 to {MAX_N_ENVS} (default: n_envs of the config)")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="native",
+                   help="native: the native vector env, one compiled step for all envs "
+                   "(default); dummy: SB3's DummyVecEnv of scalar envs (same numbers, "
+                   "slower)")
     p.add_argument("--out", required=True, type=folder, metavar="DIR", help="run directory")
     p.add_argument("--force", action="store_true",
                    help="replace an earlier pam-train run in --out (nothing else; never the "
@@ -154,6 +188,54 @@ def _yaml_file(text: str) -> str:
         raise argparse.ArgumentTypeError(f"{text!r} is not a file name; pass the YAML "
                                          "file, e.g. my_sac.yml")
     return text
+
+
+def parse_seeds(text: str) -> list[int]:
+    """The seeds of ``--seeds``: ``"0-4"`` -> [0, 1, 2, 3, 4], ``"0,3,7"``, ``"0-2,5"``.
+
+    :raises ValueError: not of that form, a seed outside [0, 2^63), a range that runs
+        backwards, a seed given twice, or more than :data:`MAX_SEEDS` seeds.
+    """
+    from pam_gym.cli_args import INT_MAX, parse_int
+
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{text!r} is not a seed list; pass a range 0-4, a list 0,3,7 or "
+                         "both 0-2,5")
+    out: list[int] = []
+    for part in text.split(","):
+        lo_text, dash, hi_text = part.strip().partition("-")
+        try:
+            lo = parse_int(lo_text, 0, INT_MAX, "a seed from 0 to 2^63 - 1")
+            hi = parse_int(hi_text, 0, INT_MAX, "a seed from 0 to 2^63 - 1") if dash else lo
+        except ValueError as err:
+            raise ValueError(f"{part.strip()!r} in {text!r}: {err}") from None
+        if hi < lo:
+            raise ValueError(f"{part.strip()!r} in {text!r} runs backwards; write the range "
+                             f"low-high, e.g. {hi}-{lo}")
+        if hi - lo + 1 + len(out) > MAX_SEEDS:
+            raise ValueError(f"{text!r} holds more than {MAX_SEEDS} seeds; train at most "
+                             f"{MAX_SEEDS} at once")
+        out.extend(range(lo, hi + 1))
+    twice = sorted({s for s in out if out.count(s) > 1})
+    if twice:
+        raise ValueError(f"{text!r} gives seed(s) {', '.join(map(str, twice[:5]))} twice; "
+                         "give each seed once")
+    return out
+
+
+def _seed_list(text: str) -> list[int]:
+    """An argparse type: :func:`parse_seeds`."""
+    import argparse
+
+    try:
+        return parse_seeds(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def seed_folder(out: str | Path, seed: int) -> Path:
+    """The run folder of ``seed`` in a ``--seeds`` run: ``out/seed_<seed>``."""
+    return Path(out) / f"seed_{seed}"
 
 
 # --- the run folder -------------------------------------------------------------------
@@ -242,19 +324,32 @@ def _check_out(out: Path, force: bool) -> None:
 
 
 # --- environments ---------------------------------------------------------------------
-def make_train_env(cfg: TrainConfig, seed: int):  # noqa: ANN201 - a VecEnv
-    """``n_envs`` scalar ``PAM-Track-v0`` in a ``DummyVecEnv`` (seeds seed..seed+n-1),
-    wrapped in ``VecNormalize`` if the config says so."""
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
+def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noqa: ANN201
+    """The training ``VecEnv``: ``n_envs`` envs seeded ``seed .. seed + n_envs - 1``,
+    wrapped in ``VecNormalize`` if the config says so.
+
+    :param vec_env: ``native`` (a :class:`~pam_gym.baselines.vec_env.NativeVecEnv` in a
+        ``VecMonitor``) or ``dummy`` (SB3's ``make_vec_env``: a ``DummyVecEnv`` of scalar
+        envs, each in a ``Monitor``); the same trajectories bit for bit.
+    """
     from stable_baselines3.common.vec_env import VecNormalize
 
     import pam_gym  # noqa: F401 - registers the env
 
-    def factory(**kwargs: Any) -> gym.Env:
-        return gym.make(ENV_ID, disable_env_checker=True, **kwargs)
+    if vec_env == "native":
+        from pam_gym.baselines.vec_env import make_native_vec_env
 
-    venv = make_vec_env(factory, n_envs=cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
+        venv = make_native_vec_env(cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
+    elif vec_env == "dummy":
+        import gymnasium as gym
+        from stable_baselines3.common.env_util import make_vec_env
+
+        def factory(**kwargs: Any) -> gym.Env:
+            return gym.make(ENV_ID, disable_env_checker=True, **kwargs)
+
+        venv = make_vec_env(factory, n_envs=cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
+    else:
+        raise ConfigError(f"vec_env = {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
     if cfg.normalize is not None:
         venv = VecNormalize(venv, **cfg.normalize)
     return venv
@@ -425,7 +520,8 @@ def _versions() -> dict[str, str]:
 def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int = 0,
           config: str | Path | None = None, eval_freq: int = 20_000, eval_episodes: int = 5,
           checkpoint_freq: int = 50_000, tensorboard: bool = False, progress: bool = False,
-          force: bool = False, command: str | None = None) -> RunResult:
+          force: bool = False, command: str | None = None, n_envs: int | None = None,
+          vec_env: str = "native") -> RunResult:
     """Train one agent into ``out`` (the code path of ``pam-train``; see the module docs).
 
     :param algo: ``ppo``, ``sac`` or ``td3``. :param out: run directory.
@@ -441,22 +537,19 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         folder holding anything else, holding no run, or that is ``/``, the home folder,
         the current folder or one above it is refused, see the module docs).
     :param command: the command line, for the model card.
+    :param n_envs: training envs (default: the config's ``n_envs``).
+    :param vec_env: ``native`` (default) or ``dummy`` (:func:`make_train_env`).
     :raises MissingExtraError: the ``rl`` extra (stable-baselines3, torch) is missing;
         the message is the install command (an ``ImportError``).
-    :raises ConfigError: bad algorithm, config, budget, seed, a non-empty ``out`` (one
-        ``force`` may not replace) or one that cannot be written; nothing is touched.
+    :raises ConfigError: bad algorithm, config, budget, seed, number of envs, vec env, a
+        non-empty ``out`` (one ``force`` may not replace) or one that cannot be written;
+        nothing is touched.
     :raises KeyboardInterrupt: after saving the current model as a checkpoint (the
         exception's ``checkpoint`` attribute holds its path).
     """
     _check_out(Path(out), force)  # first: cheap, and the rl extra's check imports torch
     require_extra("rl", "pam-train")
-    cfg = load_config(algo, config)
-    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
-    if total < 1:
-        raise ConfigError(f"timesteps = {total} must be >= 1")
-    if seed < 0 or seed + cfg.n_envs > HELD_OUT_SEED:
-        raise ConfigError(f"seed = {seed} must lie in [0, {HELD_OUT_SEED - cfg.n_envs}] so "
-                          f"the training envs' seeds stay below the held-out {HELD_OUT_SEED}")
+    cfg, total = _checked_setup(algo, config, timesteps, [seed], n_envs, vec_env)
     out = Path(out)
     if tensorboard:
         try:
@@ -486,7 +579,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
 
     torch.set_num_threads(1)
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
-    env = make_train_env(cfg, seed)
+    env = make_train_env(cfg, seed, vec_env)
     kwargs = algo_arguments(cfg, int(np.prod(env.action_space.shape)))
     model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, **kwargs)
     from stable_baselines3.common.logger import Logger, make_output_format
@@ -503,6 +596,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
         "algorithm": algo.upper(), "env_id": ENV_ID, "env_kwargs": cfg.env_kwargs,
         "policy_hz": cfg.policy_hz, "hyperparameters": cfg.raw, "config_file": cfg.path,
         "normalize": cfg.normalize, "timesteps": total, "seed": seed,
+        "n_envs": cfg.n_envs, "vec_env": vec_env,
         "training_env_seeds": list(range(seed, seed + cfg.n_envs)),
         "held_out_env_seeds": list(range(HELD_OUT_SEED, HELD_OUT_SEED + eval_episodes)),
         "command": command,
@@ -540,6 +634,89 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
             pass
         err.checkpoint = str(ckpt)  # type: ignore[attr-defined]
         raise
+
+
+def _checked_setup(algo: str, config: str | Path | None, timesteps: int | None,
+                   seeds: Sequence[int], n_envs: int | None,
+                   vec_env: str) -> tuple[TrainConfig, int]:
+    """The config (with ``n_envs`` applied) and the budget, every argument checked.
+
+    :raises ConfigError: a bad config, budget, number of envs, vec env or seed.
+    """
+    import dataclasses
+
+    cfg = load_config(algo, config)
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"vec_env = {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
+    if vec_env == "dummy" and cfg.native_wrapper:
+        raise ConfigError(f"{cfg.path}: vec_env_wrapper asks for the native vector env; "
+                          "drop --vec-env dummy or the vec_env_wrapper line")
+    if n_envs is not None:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or not (
+            1 <= n_envs <= MAX_N_ENVS
+        ):
+            raise ConfigError(f"n_envs = {n_envs!r} must be an integer from 1 to {MAX_N_ENVS}")
+        cfg = dataclasses.replace(cfg, n_envs=n_envs)
+    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
+    if total < 1:
+        raise ConfigError(f"timesteps = {total} must be >= 1")
+    for s in seeds:
+        if s < 0 or s + cfg.n_envs > HELD_OUT_SEED:
+            raise ConfigError(f"seed = {s} must lie in [0, {HELD_OUT_SEED - cfg.n_envs}] so "
+                              f"the training envs' seeds (seed .. seed + {cfg.n_envs - 1}) "
+                              f"stay below the held-out {HELD_OUT_SEED}")
+    return cfg, total
+
+
+class SeedsInterrupted(KeyboardInterrupt):
+    """Ctrl-C in :func:`train_seeds`: ``done`` the seeds whose runs finished, ``seed`` the
+    one stopped and ``checkpoint`` its interrupted checkpoint (or None if it had not
+    started training)."""
+
+    def __init__(self, done: list[int], seed: int, checkpoint: str | None) -> None:
+        super().__init__()
+        self.done = done
+        self.seed = seed
+        self.checkpoint = checkpoint
+
+
+def train_seeds(algo: str, out: str | Path, seeds: Sequence[int], *, force: bool = False,
+                **kwargs: Any) -> list[RunResult]:
+    """Train one run per seed into ``out/seed_<s>``, one after another.
+
+    Every seed folder is checked (:func:`train`'s rules for ``out``, ``force``
+    included) and every argument too before the first run starts; ``out`` itself
+    only gets the seed folders (it may hold other things, which are left alone).
+
+    :param seeds: distinct seeds (:func:`parse_seeds`). :param kwargs: :func:`train`'s
+        other arguments (``timesteps``, ``config``, ``n_envs``, ``vec_env``, ...).
+    :return: the model card of each run, in the order of ``seeds``.
+    :raises ConfigError: a folder or argument :func:`train` refuses; nothing is run.
+    :raises SeedsInterrupted: Ctrl-C (the finished runs stay whole; the stopped one is
+        saved as a checkpoint as :func:`train` does).
+    """
+    seeds = list(seeds)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"seeds = {seeds}: pass one or more distinct seeds")
+    root = Path(out)
+    if root.exists() and not root.is_dir():
+        raise ConfigError(f"--out {str(root)!r} exists and is not a directory; pass a new "
+                          "folder or one to hold the seed_<s> run folders")
+    for s in seeds:
+        _check_out(seed_folder(root, s), force)
+    require_extra("rl", "pam-train")
+    _checked_setup(algo, kwargs.get("config"), kwargs.get("timesteps"), seeds,
+                   kwargs.get("n_envs"), kwargs.get("vec_env", "native"))
+    results: list[RunResult] = []
+    for s in seeds:
+        try:
+            results.append(train(algo, seed_folder(root, s), seed=s, force=force, **kwargs))
+        except KeyboardInterrupt as err:
+            done = [r["seed"] for r in results]
+            if getattr(err, "complete", None):  # that run is whole
+                done.append(s)
+            raise SeedsInterrupted(done, s, getattr(err, "checkpoint", None)) from err
+    return results
 
 
 def _finish(model: Any, out: Path, cfg: TrainConfig, card: dict[str, Any], held: Any,
@@ -593,21 +770,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.algo not in ALGOS:
             fail(PROG, f"--algo {args.algo}: unknown algorithm; choose one of "
                  f"{', '.join(ALGOS)}")
-        card = train(args.algo, args.out, timesteps=args.timesteps, seed=args.seed,
-                     config=args.config, eval_freq=args.eval_freq,
-                     eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
-                     tensorboard=args.tensorboard, progress=not args.no_progress,
-                     force=args.force, command=shlex.join([PROG, *argv]))
-        f = card["held_out_final"]
-        print(f"{PROG}: {card['algorithm']} done in {card['wall_clock_s']:.0f} s, "
-              f"{card['timesteps_done']} steps; held-out mean return {f['mean_return']:.1f}, "
-              f"mean |error| {f['mean_abs_error_mm']:.3f} mm; saved to {args.out}")
+        common = dict(timesteps=args.timesteps, config=args.config, eval_freq=args.eval_freq,
+                      eval_episodes=args.eval_episodes, checkpoint_freq=args.checkpoint_freq,
+                      tensorboard=args.tensorboard, progress=not args.no_progress,
+                      force=args.force, command=shlex.join([PROG, *argv]),
+                      n_envs=args.n_envs, vec_env=args.vec_env)
+        if args.seeds is not None:
+            cards = train_seeds(args.algo, args.out, args.seeds, **common)
+        else:
+            cards = [train(args.algo, args.out, seed=args.seed, **common)]
+        for card in cards:
+            f = card["held_out_final"]
+            where = (seed_folder(args.out, card["seed"]) if args.seeds is not None
+                     else args.out)
+            print(f"{PROG}: {card['algorithm']} seed {card['seed']} done in "
+                  f"{card['wall_clock_s']:.0f} s, {card['timesteps_done']} steps; held-out "
+                  f"mean return {f['mean_return']:.1f}, mean |error| "
+                  f"{f['mean_abs_error_mm']:.3f} mm; saved to {where}")
         return 0
     except (ConfigError, MissingExtraError) as err:
         fail(PROG, err)
     except KeyboardInterrupt as err:
         if args is not None and not args.no_progress:
             sys.stderr.write("\n")  # off the progress bar's line
+        if isinstance(err, SeedsInterrupted):
+            finished = (f"seed(s) {', '.join(map(str, err.done))} finished in "
+                        f"{args.out}/seed_<s>" if err.done else "no seed finished")
+            if err.checkpoint:
+                return interrupted(PROG, f"at seed {err.seed}; {finished}; seed {err.seed}'s "
+                                   f"current model is saved as {err.checkpoint}; score it "
+                                   f"with pam-eval --controller {args.algo} --model "
+                                   f"{err.checkpoint}")
+            return interrupted(PROG, f"at seed {err.seed}; {finished}")
         where = getattr(err, "checkpoint", None)
         if where:
             return interrupted(PROG, f"while it ran: the current model is saved as {where} "
