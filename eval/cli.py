@@ -5,6 +5,7 @@
     pam-eval --controller pismc                       # the five experiments, one seed
     pam-eval --controller pismc smc pid --seeds 5 --out results/
     pam-eval --controller pid --experiments step poly7
+    pam-eval --controller pid --gains lab/pid             # gains tuned by pam-tune
     pam-eval --list                                   # controllers and experiments
     pam-eval --controller sac --model runs/sac0       # a pam-train run folder
     pam-eval --controller ppo --model logs/ppo/PAM-Track-v0_1   # an rl-zoo3 run folder
@@ -84,6 +85,9 @@ def _parser() -> ArgumentParser:
                    help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
     p.add_argument("--params", default="reconstructed", metavar="PRESET",
                    help="plant preset: reconstructed (default) or geometry_fixed")
+    p.add_argument("--gains", nargs="+", metavar="FILE.json|NAME",
+                   help="gains files from pam-tune, one per controller they name (each "
+                   "must be among --controller), or shipped ones by name, e.g. lab/pid")
     p.add_argument("--out", "-o", type=folder, metavar="DIR",
                    help="write results.csv, report.md and PNG figures here")
     p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
@@ -196,6 +200,9 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
             plan = robustness_cli.check(args)
         except ValueError as err:
             _fail(err)
+        if args.gains:
+            _fail("--gains applies to a plain evaluation; a study scores the registered "
+                  "gains: drop --gains, or drop --robustness/--sweep")
         return Checked(args, {}, plan.out, plan)
     for flag in robustness_cli.study_flags_given(args):
         _fail(f"{flag} is a study flag: it needs --robustness N or --sweep NAME=LO:HI:N; "
@@ -215,6 +222,14 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
     except (ValueError, TypeError) as err:
         _fail(f"--params {args.params}: {err}")
     overrides = model_overrides(args, PROG)
+    if args.gains:
+        from pam_gym.eval.gains import gains_overrides
+
+        try:
+            for name, gains in gains_overrides(args.gains, args.controller).items():
+                overrides.setdefault(name, {}).update(gains)
+        except ValueError as err:
+            _fail(err)
     out = None
     if args.out is not None:
         try:

@@ -1,5 +1,5 @@
-"""The console scripts (``pam-eval``, ``pam-train``, ``pam-calibrate``): Ctrl-C from the
-first moment.
+"""The console scripts (``pam-eval``, ``pam-train``, ``pam-calibrate``, ``pam-tune``):
+Ctrl-C from the first moment.
 
 A console script imports its ``main`` before calling it, and ``pam_gym.eval`` takes
 most of a second to import (pandas, the harness). A Ctrl-C in that time would end in a
@@ -19,7 +19,7 @@ import importlib
 import signal
 import sys
 
-__all__ = ["pam_calibrate", "pam_eval", "pam_train"]
+__all__ = ["pam_calibrate", "pam_eval", "pam_train", "pam_tune"]
 
 
 def _run(prog: str, module: str) -> int:
@@ -47,3 +47,8 @@ def pam_train() -> int:
 def pam_calibrate() -> int:
     """The ``pam-calibrate`` console script (:func:`pam_gym.eval.calibrate.main`)."""
     return _run("pam-calibrate", "pam_gym.eval.calibrate")
+
+
+def pam_tune() -> int:
+    """The ``pam-tune`` console script (:func:`pam_gym.eval.tune_cli.main`)."""
+    return _run("pam-tune", "pam_gym.eval.tune_cli")
