@@ -483,9 +483,12 @@ class BaseBatchController(_GainsController, abc.ABC):
     Subclasses set ``name``, ``Gains`` (a frozen dataclass built with :func:`gain`),
     ``COLUMNS`` (the number of float64 state values per rig) and ``LAST`` (the names of
     the internals their law records per rig), and implement :meth:`_reset_state` (the
-    constants of the law for ``self.dt_s``) and :meth:`_step` (one sample of every rig,
-    normally one numba kernel looping over the rigs: decode the observation row, the
-    law in volts, :func:`store_action`). The state of the n rigs is ONE array
+    constants of the law for ``self.dt_s``) and the law: normally one numba kernel
+    looping over the rigs (decode the observation row, the law in volts,
+    :func:`store_action`), offered by a method ``compiled_step()`` (what the built-in
+    controllers do; a harness can then run the whole episode loop compiled,
+    :mod:`pam_gym.eval.rollout`), or else :meth:`_step` in any Python. The state of the
+    n rigs is ONE array
     ``self._st`` of shape (n, COLUMNS + len(LAST)), zeroed by every reset: the law's
     state in the first COLUMNS columns, the recorded internals after them. Everything
     numeric happens in the kernel, so :meth:`act` (n = 1) and :meth:`act_batch` run the
@@ -583,8 +586,26 @@ class BaseBatchController(_GainsController, abc.ABC):
         """Prepare the law's constants for ``self.dt_s`` and any state beyond ``self._st``
         (which reset_batch has zeroed for ``self.n`` rigs)."""
 
-    @abc.abstractmethod
     def _step(self, obs: np.ndarray, out: NDArray[np.float32]) -> int:
         """One sample of every rig: write the actions into ``out`` (n, 1) (NaN for a
         non-finite command, see :func:`store_action`) and the internals into the LAST
-        columns of ``self._st``; return the number of rigs whose command was not finite."""
+        columns of ``self._st``; return the number of rigs whose command was not finite.
+
+        By default ``kernel(obs, *args, out)`` with ``(kernel, args)`` from the
+        subclass's ``compiled_step()``; a subclass without one overrides this.
+        """
+        hook = getattr(self, "compiled_step", None)
+        if hook is None:
+            raise NotImplementedError(
+                f"{type(self).__name__} must define compiled_step() (its law as one numba "
+                "kernel and its arguments) or override _step(obs, out)")
+        kernel, args = hook()
+        return kernel(obs, *args, out)
+
+    # ``compiled_step()`` is optional, so not defined here (a harness tests for it with
+    # pam_gym.eval.rollout.has_compiled_step). After reset_batch(n, ...) it returns
+    # (kernel, args): a numba-compiled kernel with kernel(obs, *args, out) -> int doing
+    # exactly what _step does for the rows of obs (r <= n of them; row i reads and
+    # writes row i of the per-rig arrays only), and args the arrays it reads and
+    # updates in place (the controller's state and constants), so that later
+    # act_batch calls continue from them.

@@ -39,6 +39,7 @@ n = 1 (:mod:`pam_gym.controllers.base`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,5 +133,7 @@ class PID(BaseBatchController):
         self._k = np.array([c0, c1, dt, g.kp, g.ki, g.kd, g.kv,
                             self.u_max_v, self._low, self._high])
 
-    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
-        return _pid_step(obs, self._st, self._k, out)
+    def compiled_step(self) -> tuple[Callable[..., int], tuple[np.ndarray, ...]]:
+        """``(_pid_step, (state, constants))``: the law as one numba kernel
+        (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
+        return _pid_step, (self._st, self._k)

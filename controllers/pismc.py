@@ -64,6 +64,7 @@ in compiled code; ``act`` is the case n = 1 (:mod:`pam_gym.controllers.base`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -217,5 +218,7 @@ class PISMC(BaseBatchController):
             self.u_max_v, self._low, self._high,
         ])
 
-    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
-        return _pismc_step(obs, self._st, self._k, out)
+    def compiled_step(self) -> tuple[Callable[..., int], tuple[np.ndarray, ...]]:
+        """``(_pismc_step, (state, constants))``: the law as one numba kernel
+        (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
+        return _pismc_step, (self._st, self._k)

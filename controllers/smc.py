@@ -96,7 +96,7 @@ sum, the same on every CPU.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -468,6 +468,9 @@ class SMC(BaseBatchController):
             self.u_max_v, self._low, self._high,
         ])
 
-    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+    def compiled_step(self) -> tuple[Callable[..., int], tuple[np.ndarray, ...]]:
+        """``(_smc_step, (observer state, law state, Kalman gain, nominal plant,
+        constants))``: the law and its observer as one numba kernel
+        (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
         o = self._obs
-        return _smc_step(obs, o.z, self._st, o.gain, self._p, self._k, out)
+        return _smc_step, (o.z, self._st, o.gain, self._p, self._k)

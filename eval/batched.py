@@ -54,7 +54,9 @@ import numpy as np
 from numba import njit
 
 from pam_gym.controllers.base import NonFiniteCommandError, is_batched
+from pam_gym.eval import rollout
 from pam_gym.eval.experiments import Experiment
+from pam_gym.eval.rollout import has_compiled_step
 from pam_gym.eval.runner import (
     EpisodeTerminatedError,
     Trace,
@@ -75,13 +77,14 @@ __all__ = ["DEFAULT_BATCH_SIZE", "Interrupted", "Job", "Outcome", "Rig", "check_
 DEFAULT_BATCH_SIZE = 256
 """Rigs per vector env by default. A step's fixed Python cost (the vector env's
 ``step``, one ``act_batch`` per lane, the recording) is shared by the rigs of a batch,
-and the trace memory grows with them: 7 float64 samples per rig and step, 365 MB for
+and the trace memory grows with them: 8 float64 samples per rig and step, 418 MB for
 256 rigs of the 25.5 s ``poly7_rest``."""
 
 #: What a rig ends with: its trace, or the exception ``run_episode`` raises for it.
 Outcome = Trace | Exception
 
 _CHUNK = 64  # steps recorded time-major before they are copied into the rigs' rows
+_ROWS = len(rollout.RECORD_KEYS)  # recorded rows per rig and sample
 _PROGRESS_EVERY = 500  # steps between progress reports
 
 
@@ -148,6 +151,7 @@ class _Lane:
     rigs: list[int]  # indices into the job's rigs
     u_max: float
     ctrl: Any = None  # the instance, when made before the batch (the job's probe)
+    compiled: bool = False  # its controller has a compiled step (the compiled loop)
     start: int = 0  # its first env in the batch
     rows: slice = field(default_factory=lambda: slice(0))  # its rows in the batch
     alive: bool = True
@@ -229,7 +233,8 @@ def _is_instance(spec: Any) -> bool:
 def _plan(jobs: Sequence[Job], size: int, hz: float) -> _Plan:
     """Lanes of at most ``size`` rigs, packed in job order into batches of at most
     ``size`` rigs; a controller instance given by the caller is in at most one lane of
-    a batch. A job whose controller cannot be made, or is not batched, runs alone."""
+    a batch, and the lanes of a batch all run in the compiled loop or all in the Python
+    loop. A job whose controller cannot be made, or is not batched, runs alone."""
     plan = _Plan()
     refs: dict[str, tuple[Reference, int]] = {}
     lanes: list[_Lane] = []
@@ -249,18 +254,21 @@ def _plan(jobs: Sequence[Job], size: int, hz: float) -> _Plan:
         for r, rig in enumerate(job.rigs):
             by_umax.setdefault(float(rig.params.u_max), []).append(r)
         first = len(lanes)
+        compiled = has_compiled_step(probe)
         for u_max, members in by_umax.items():
-            # similar lengths together: a batch runs as long as its longest rig
+            # longest first: a batch runs as long as its longest rig, and in the
+            # compiled loop the rigs still running are a prefix of the lane
             members.sort(key=lambda r: -_n_steps(job.rigs[r].experiment, hz, refs)[1])
             for k in range(0, len(members), size):
-                lanes.append(_Lane(j, members[k:k + size], u_max))
+                lanes.append(_Lane(j, members[k:k + size], u_max, compiled=compiled))
         lanes[first].ctrl = probe
     batch: list[_Lane] = []
     n = 0
     for lane in lanes:
         spec = jobs[lane.job].controller
         shared = _is_instance(spec) and any(jobs[x.job].controller is spec for x in batch)
-        if batch and (n + len(lane.rigs) > size or shared):
+        other_loop = bool(batch) and batch[0].compiled != lane.compiled
+        if batch and (n + len(lane.rigs) > size or shared or other_loop):
             plan.batches.append(batch)
             batch, n = [], 0
         lane.start = n
@@ -313,6 +321,13 @@ class _Batch:
         self.alone += [self.owner[i] for i in envs]
         self.end(envs)
 
+    def credit_envs(self, envs: np.ndarray, seconds: float) -> None:
+        """The running rigs among ``envs`` (indices) advanced by ``seconds``."""
+        envs = envs[self.running[envs]]
+        if envs.size:
+            self.credited[envs] += seconds
+            self.report(envs.size * seconds)
+
     def credit(self, seconds: float) -> None:
         """Every running rig advanced by ``seconds``."""
         n = int(np.count_nonzero(self.running))
@@ -364,56 +379,126 @@ def _run_batch(lanes: list[_Lane], jobs: Sequence[Job], hz: float,
                 state.leave(np.arange(lane.start, lane.stop))
         rec = _Recorder(lengths)
         rec.record(info, obs)
-        actions = np.zeros((n, 1))
-        credited_k = 0
-        next_end = int(lengths.min())
-        live = _live(lanes)
-        for k in range(1, int(lengths.max()) + 1):
-            for lane, act_batch, rows, shape in live:  # the fast path of _act, inline
-                try:
-                    out = act_batch(obs[rows])
-                except Exception as err:  # noqa: BLE001  (_act decides)
-                    out = err
-                if type(out) is np.ndarray and out.shape == shape and out.dtype.kind == "f":
-                    actions[rows] = out  # a non-finite action: the env refuses it (_step)
-                else:
-                    _act(lane, out, actions, state)
-                    live = _live(lanes)
-            if not state.n_running:
-                break
-            try:
-                obs, _, terminated, truncated, info = _step(venv, actions, state)
-            except Exception:  # noqa: BLE001  (a SimulationError: the env must be reset)
-                state.leave(np.arange(n))
-                break
-            rec.record(info, obs)
-            if k >= next_end or _any_of(terminated, truncated):
-                over = np.flatnonzero(state.running & (terminated | truncated
-                                                       | (lengths == k)))
-                for i in over:
-                    j, r = owner[i]
-                    if terminated[i]:  # as the scalar loop: termination first
-                        results[j][r] = EpisodeTerminatedError(
-                            terminated_message(info["t"][i]))
-                    elif truncated[i]:
-                        rec.finished[i] = k
-                    else:
-                        results[j][r] = RuntimeError(
-                            overrun_message(rigs[i].experiment, k, hz))
-                if over.size:
-                    state.end(over)
-                if state.n_running:
-                    next_end = int(lengths[state.running].min())
-            if k % _PROGRESS_EVERY == 0:
-                state.credit((k - credited_k) * dt_s)
-                credited_k = k
-        rec.flush()
+        if lanes[0].compiled:
+            rec.flush()
+            _compiled_loop(venv, lanes, obs, lengths, rec, state, results, rigs, hz)
+        else:
+            _python_loop(venv, lanes, obs, lengths, rec, state, results, rigs, hz)
     finally:
         venv.close()
     for i, k in rec.finished.items():
         j, r = owner[i]
         results[j][r] = rec.trace(i, k, controller_label(jobs[j].controller), rigs[i], dt_s)
     return state.alone
+
+
+def _python_loop(venv: Any, lanes: list[_Lane], obs: np.ndarray, lengths: np.ndarray,
+                 rec: _Recorder, state: _Batch, results: list[list[Outcome | None]],
+                 rigs: list[Rig], hz: float) -> None:
+    """The batch's steps in Python: per step one ``act_batch`` per lane, one ``step``
+    of the vector env, the recording."""
+    n = len(rigs)
+    dt_s = 1.0 / hz
+    actions = np.zeros((n, 1))
+    credited_k = 0
+    next_end = int(lengths.min())
+    live = _live(lanes)
+    for k in range(1, int(lengths.max()) + 1):
+        for lane, act_batch, rows, shape in live:  # the fast path of _act, inline
+            try:
+                out = act_batch(obs[rows])
+            except Exception as err:  # noqa: BLE001  (_act decides)
+                out = err
+            if type(out) is np.ndarray and out.shape == shape and out.dtype.kind == "f":
+                actions[rows] = out  # a non-finite action: the env refuses it (_step)
+            else:
+                _act(lane, out, actions, state)
+                live = _live(lanes)
+        if not state.n_running:
+            break
+        try:
+            obs, _, terminated, truncated, info = _step(venv, actions, state)
+        except Exception:  # noqa: BLE001  (a SimulationError: the env must be reset)
+            state.leave(np.arange(n))
+            break
+        rec.record(info, obs)
+        if k >= next_end or _any_of(terminated, truncated):
+            over = np.flatnonzero(state.running & (terminated | truncated
+                                                   | (lengths == k)))
+            for i in over:
+                j, r = state.owner[i]
+                if terminated[i]:  # as the scalar loop: termination first
+                    results[j][r] = EpisodeTerminatedError(
+                        terminated_message(info["t"][i]))
+                elif truncated[i]:
+                    rec.finished[i] = k
+                else:
+                    results[j][r] = RuntimeError(
+                        overrun_message(rigs[i].experiment, k, hz))
+            if over.size:
+                state.end(over)
+            if state.n_running:
+                next_end = int(lengths[state.running].min())
+        if k % _PROGRESS_EVERY == 0:
+            state.credit((k - credited_k) * dt_s)
+            credited_k = k
+    rec.flush()
+
+
+def _compiled_loop(venv: Any, lanes: list[_Lane], obs: np.ndarray, lengths: np.ndarray,
+                   rec: _Recorder, state: _Batch, results: list[list[Outcome | None]],
+                   rigs: list[Rig], hz: float) -> None:
+    """The batch's lanes one after the other, each through the compiled loop
+    (:class:`pam_gym.eval.rollout.LaneRollout`) to the end of its rigs' episodes."""
+    dt_s = 1.0 / hz
+    for lane in lanes:
+        if not lane.alive:
+            continue
+        envs = np.arange(lane.start, lane.stop)
+        try:
+            run = rollout.LaneRollout(lane.ctrl.compiled_step(), venv, lane.start, lane.stop,
+                                      obs[lane.rows], lengths[lane.rows],
+                                      rec.block[lane.rows])
+        except Exception:  # noqa: BLE001  (its rigs report it through run_episode)
+            state.leave(envs)
+            continue
+        lane.ctrl._stepped = True  # its ``last`` internals are those of the last step
+        failed = False
+        try:
+            while run.running:
+                before = run.k
+                run.advance()
+                _settle(run, lane, state, results, rigs, rec, hz)
+                state.credit_envs(envs, (run.k - before) * dt_s)
+        except Exception:  # noqa: BLE001  (the controller's kernel raised: _settle, leave)
+            failed = True
+        _settle(run, lane, state, results, rigs, rec, hz)
+        if failed:
+            state.leave(envs)
+
+
+def _settle(run: rollout.LaneRollout, lane: _Lane, state: _Batch,
+            results: list[list[Outcome | None]], rigs: list[Rig], rec: _Recorder,
+            hz: float) -> None:
+    """The outcomes of the lane's rigs that ended since the last call (as the Python
+    loop decides them)."""
+    ended = [e for e in np.flatnonzero(run.fate != rollout.RUNNING)
+             if state.running[lane.start + e]]
+    for e in ended:
+        i = lane.start + int(e)
+        j, r = state.owner[i]
+        fate, k = int(run.fate[e]), int(run.end[e])
+        if fate == rollout.FINISHED:
+            rec.finished[i] = k
+        elif fate == rollout.TERMINATED:
+            results[j][r] = EpisodeTerminatedError(terminated_message(
+                run.end_time_s(int(e), rec.block[lane.rows])))
+        elif fate == rollout.OVERRUN:
+            results[j][r] = RuntimeError(overrun_message(rigs[i].experiment, k, hz))
+        else:  # BAD_COMMAND, SIM_FAILED: the scalar path decides
+            state.leave([i])
+            continue
+        state.end([i])
 
 
 def _live(lanes: list[_Lane]) -> list[tuple[_Lane, Any, slice, tuple[int, int]]]:
@@ -479,42 +564,39 @@ def _valid(out: Any, m: int) -> bool:
 @njit(cache=True)
 def _flush(chunk: np.ndarray, block: np.ndarray, lengths: np.ndarray, k0: int, m: int
            ) -> None:
-    """Copy ``m`` recorded steps (chunk (C, 7, n), time-major) into every rig's rows of
-    ``block`` (n, 7, K + 1) from sample ``k0``, up to the rig's last sample."""
+    """Copy ``m`` recorded steps (chunk (C, R, n), time-major) into every rig's rows of
+    ``block`` (n, R, K + 1) from sample ``k0``, up to the rig's last sample."""
     for i in range(chunk.shape[2]):
         last = min(m, lengths[i] + 1 - k0)
-        for r in range(7):
+        for r in range(chunk.shape[1]):
             row = block[i, r]
             for t in range(last):
                 row[k0 + t] = chunk[t, r, i]
 
 
 class _Recorder:
-    """Every rig's samples in one block (n, 7, K + 1) (rows: t, x, x_ref, voltage,
-    pressure, x_dot, x_meas as observed): each step writes a row of a small time-major
-    buffer of :data:`_CHUNK` steps, which one compiled loop copies into the block when
-    full (rig-major: each rig's rows are contiguous, and so are its Trace's arrays)."""
+    """Every rig's samples in one block (n, R, K + 1) (rows:
+    :data:`pam_gym.eval.rollout.RECORD_KEYS`, t, x, x_ref, voltage, pressure, x_dot,
+    x_meas as observed, spool_voltage): the Python loop writes each step into a row of a
+    small time-major buffer of :data:`_CHUNK` steps, which one compiled loop copies into
+    the block when full (rig-major: each rig's rows are contiguous, and so are its
+    Trace's arrays); the compiled loop writes the block itself."""
 
     def __init__(self, lengths: np.ndarray) -> None:
         self.lengths = lengths
-        self.block = np.empty((lengths.size, 7, int(lengths.max()) + 1))
+        self.block = np.empty((lengths.size, _ROWS, int(lengths.max()) + 1))
         # touch its pages in order now: the flushes write each rig's rows a piece at a
         # time, and faulting the pages in that scattered order costs 10x more
         self.block.fill(0.0)
-        self.chunk = np.empty((_CHUNK, 7, lengths.size))
+        self.chunk = np.empty((_CHUNK, _ROWS, lengths.size))
         self.k0 = 0  # sample index of chunk row 0
         self.j = 0  # rows filled
         self.finished: dict[int, int] = {}  # env -> the step it truncated at
 
     def record(self, info: Mapping[str, np.ndarray], obs: np.ndarray) -> None:
         row = self.chunk[self.j]
-        row[0] = info["t"]
-        row[1] = info["x"]
-        row[2] = info["x_ref"]
-        row[3] = info["voltage"]
-        row[4] = info["pressure"]
-        row[5] = info["x_dot"]
-        row[6] = obs[:, OBS_X_MEAS]
+        for r, key in enumerate(rollout.RECORD_KEYS):
+            row[r] = obs[:, OBS_X_MEAS] if key is None else info[key]
         self.j += 1
         if self.j == _CHUNK:
             self.flush()
@@ -528,6 +610,7 @@ class _Recorder:
     def trace(self, i: int, k: int, label: str, rig: Rig, dt_s: float) -> Trace:
         """Env i's trace, samples 0..k (it truncated after step k); its arrays are
         views of the block (the traces of one batch share it)."""
-        b = self.block[i, :, :k + 1]
-        return Trace(label, rig.experiment.id, rig.seed, dt_s, b[0], b[1], b[2],
-                     b[6] * OBS_SCALES[OBS_X_MEAS], b[3], b[4], b[5])
+        b = dict(zip(rollout.RECORD_KEYS, self.block[i, :, :k + 1], strict=True))
+        return Trace(label, rig.experiment.id, rig.seed, dt_s, b["t"], b["x"], b["x_ref"],
+                     b[None] * OBS_SCALES[OBS_X_MEAS], b["voltage"], b["pressure"],
+                     b["x_dot"], b["spool_voltage"])

@@ -207,35 +207,51 @@ def valve_reversals_per_s(
 
 
 @njit(cache=True)
-def _fill_mass_kg(voltage_v, pressure_pa, dt_s, p):
+def _fill_mass_kg(spool_v, pressure_pa, dt_s, p):
     total = 0.0
-    for i in range(voltage_v.shape[0]):
-        if voltage_v[i] > 0.0:
-            total += mass_flow(voltage_v[i], pressure_pa[i], p)
+    prev = 0.0
+    for i in range(spool_v.shape[0]):
+        flow = mass_flow(spool_v[i], pressure_pa[i], p) if spool_v[i] > 0.0 else 0.0
+        if i > 0:
+            total += 0.5 * (prev + flow)
+        prev = flow
     return total * dt_s
 
 
 def air_used_g(
-    voltage_v: ArrayLike, pressure_pa: ArrayLike, dt_s: float, params: PAMParams
+    spool_voltage_v: ArrayLike, pressure_pa: ArrayLike, dt_s: float, params: PAMParams
 ) -> float:
-    """Air drawn from the supply, g: rectangle-rule integral of the filling mass flow.
+    """Air drawn from the supply, g: trapezoid-rule integral of the filling mass flow
+    through the valve's actual spool opening.
 
-    .. math:: m = \\Delta t \\sum_{i:\\,u_i > 0} \\dot m(u_i, P_i) \\cdot 10^3
+    .. math:: m = 10^3 \\sum_{k=1}^{n} \\frac{\\Delta t}{2}
+              \\big(\\dot m^+_{k-1} + \\dot m^+_k\\big), \\qquad
+              \\dot m^+_k = \\dot m(s_k, P_k) \\text{ if } s_k > 0 \\text{, else } 0
 
-    with :func:`pam_gym.valve.mass_flow` (eqs 7-13; fill branch, Pu = Ps, Pd = P_i). It
-    uses the COMMAND u_i, not the lagged spool of the lab valve, and ignores venting
-    (u <= 0: that air goes to atmosphere, not from the supply). Pair each command with
-    the pressure at the start of the period it is held over.
+    with :func:`pam_gym.valve.mass_flow` (eqs 7-13; fill branch, Pu = Ps, Pd = P_k),
+    ``s_k`` the spool opening and ``P_k`` the chamber pressure sampled at t_k = k dt
+    (a :class:`~pam_gym.eval.runner.Trace`'s ``spool_voltage`` and ``pressure``). The
+    spool, not the command: the lab valve's spool follows the command with a
+    first-order lag (109 Hz), so a command that reverses every period or two opens
+    the valve only part of the way, and integrating the command would count air the
+    valve never passed (1.8x for the PISMC on ``sine_0.5hz``: docs/evaluation.md).
+    Venting (s <= 0) draws nothing from the supply. The spool and the pressure are
+    continuous in time, so the trapezoid rule between samples is second order; for a
+    valve without lag the spool is the command held over each period and the rule
+    averages the two periods either side of each sample.
 
-    :param voltage_v: command held over period i, V
-    :param pressure_pa: absolute chamber pressure at the start of period i, Pa
-    :param dt_s: control period, s
+    :param spool_voltage_v: spool opening at t_0 .. t_n, as the command that holds it, V
+    :param pressure_pa: absolute chamber pressure at t_0 .. t_n, Pa
+    :param dt_s: control period (sample spacing), s
     :param params: the plant's parameters (valve gain, supply pressure, gas constants)
     """
-    u = np.ascontiguousarray(_arr(voltage_v))
+    u = np.ascontiguousarray(_arr(spool_voltage_v))
     pr = np.ascontiguousarray(_arr(pressure_pa))
     if u.shape != pr.shape:
         raise ValueError(
-            f"voltage_v and pressure_pa must have one length, got {u.size} and {pr.size}"
+            f"spool_voltage_v and pressure_pa must have one length (one sample each at "
+            f"t_0 .. t_n), got {u.size} and {pr.size}"
         )
+    if not dt_s > 0.0:
+        raise ValueError(f"dt_s = {dt_s} must be > 0 (the sample spacing in s)")
     return _fill_mass_kg(u, pr, float(dt_s), params.as_array()) * _G

@@ -32,8 +32,13 @@ from pam_gym.params import PAMParams
 from pam_gym.references import make_reference
 from pam_gym.registration import ENV_ID
 
-__all__ = ["ENV_ID", "EpisodeTerminatedError", "Trace", "make_env", "run_episode",
-           "run_episodes"]
+__all__ = ["ENV_ID", "TRACE_FIELDS", "EpisodeTerminatedError", "Trace", "make_env",
+           "run_episode", "run_episodes"]
+
+
+#: The sampled arrays of a :class:`Trace`, in its field order.
+TRACE_FIELDS: tuple[str, ...] = ("t", "x", "x_ref", "x_meas", "voltage", "pressure", "x_dot",
+                                 "spool_voltage")
 
 
 class EpisodeTerminatedError(RuntimeError):
@@ -47,7 +52,9 @@ class Trace:
 
     Sample 0 is the state after ``reset``; sample k >= 1 the state after step k.
     ``voltage[k]`` is the command held over (t_{k-1}, t_k] (``voltage[0]`` is the
-    env's value after reset, 0 V).
+    env's value after reset, 0 V); ``spool_voltage[k]`` is where the valve's spool has
+    got to at t_k, following the commands with the valve's first-order lag (equal to
+    ``voltage[k]`` for a valve without lag).
 
     :param controller: controller label
     :param experiment: experiment id
@@ -60,6 +67,8 @@ class Trace:
     :param voltage: applied valve command, V
     :param pressure: TRUE absolute chamber pressure, Pa
     :param x_dot: TRUE contraction rate, m/s
+    :param spool_voltage: TRUE spool opening, as the command that would hold it, V
+        (``info["spool_voltage"]``)
     """
 
     controller: str
@@ -73,6 +82,7 @@ class Trace:
     voltage: NDArray[np.float64]
     pressure: NDArray[np.float64]
     x_dot: NDArray[np.float64]
+    spool_voltage: NDArray[np.float64]
 
     @property
     def error(self) -> NDArray[np.float64]:
@@ -85,10 +95,10 @@ class Trace:
         return float(self.t[-1] - self.t[0])
 
     def to_frame(self) -> pd.DataFrame:
-        """The trace as a DataFrame in the units of the fields (s, m, V, Pa, m/s)."""
+        """The trace as a DataFrame, one column per field of :data:`TRACE_FIELDS`, in
+        the units of the fields (s, m, V, Pa, m/s)."""
         return pd.DataFrame(
-            {k: getattr(self, k) for k in ("t", "x", "x_ref", "x_meas", "voltage",
-                                           "pressure", "x_dot")}
+            {k: getattr(self, k) for k in TRACE_FIELDS}
         )
 
 
@@ -207,7 +217,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
     control_hz = float(base.control_hz)
     dt_s = 1.0 / control_hz
     n = round(make_reference(exp.reference_id).duration_s * control_hz)  # steps
-    buf = np.empty((7, n + 1))  # rows: t, x, x_ref, voltage, pressure, x_dot, x_meas
+    buf = np.empty((8, n + 1))  # rows: t, x, x_ref, voltage, pressure, x_dot, x_meas, spool
     obs, info = env.reset(seed=seed)
     ctrl.reset(dt_s=dt_s, observation_space=env.observation_space,
                action_space=env.action_space, u_max_v=float(base.params.u_max))
@@ -223,6 +233,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
         buf[4, k] = info["pressure"]
         buf[5, k] = info["x_dot"]
         buf[6, k] = obs[OBS_X_MEAS]
+        buf[7, k] = info["spool_voltage"]
         k += 1
         if truncated:
             break
@@ -231,7 +242,7 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
             raise EpisodeTerminatedError(terminated_message(info["t"]))
     b = buf[:, :k].copy()
     return Trace(label, exp.id, seed, dt_s, b[0], b[1], b[2], b[6] * OBS_SCALES[OBS_X_MEAS],
-                 b[3], b[4], b[5])
+                 b[3], b[4], b[5], b[7])
 
 
 def _per_rig(name: str, value: Any, one: Any) -> list[Any] | None:

@@ -72,8 +72,8 @@ def score(trace: Trace, experiment: str | Experiment, params: PAMParams) -> dict
       the error is still >= 0.1 mm at the end
     - ``mean_abs_voltage_v``, ``valve_reversals_per_s`` (deadband 0.05 V): over the
       commands of steps 1..n
-    - ``air_used_g``: supply air over the run, from the command of each step and the
-      pressure at its start
+    - ``air_used_g``: supply air over the run, from the sampled spool opening and
+      chamber pressure (:func:`pam_gym.eval.metrics.air_used_g`)
 
     :param params: the plant's parameters (for the air used)
     """
@@ -88,7 +88,8 @@ def score(trace: Trace, experiment: str | Experiment, params: PAMParams) -> dict
         "settling_time_s": math.nan,
         "mean_abs_voltage_v": metrics.mean_abs_voltage_v(u),
         "valve_reversals_per_s": metrics.valve_reversals_per_s(u, trace.duration_s),
-        "air_used_g": metrics.air_used_g(u, trace.pressure[:-1], trace.dt_s, params),
+        "air_used_g": metrics.air_used_g(trace.spool_voltage, trace.pressure, trace.dt_s,
+                                         params),
     }
     if exp.is_step:
         out["overshoot_mm"] = metrics.overshoot_mm(

@@ -4,19 +4,24 @@ their rig, and the results do not depend on the batch size."""
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from numba import njit
 
-from pam_gym import controllers
-from pam_gym.controllers.base import NonFiniteCommandError
+from pam_gym import controllers, kernel
+from pam_gym.controllers.base import BaseBatchController, NonFiniteCommandError, gain
 from pam_gym.errors import SimulationError
-from pam_gym.eval import batched
+from pam_gym.eval import batched, rollout
 from pam_gym.eval.experiments import get_experiment as get
-from pam_gym.eval.runner import EpisodeTerminatedError, run_episode, run_episodes
+from pam_gym.eval.rollout import has_compiled_step
+from pam_gym.eval.runner import TRACE_FIELDS, EpisodeTerminatedError, run_episode, run_episodes
 from pam_gym.extras import is_installed
-from pam_gym.lab import LabConfig
+from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.observation import OBS_P_MEAS
 from pam_gym.params import preset
 from pam_gym.vector_env import PAMTrackVectorEnv
@@ -57,7 +62,7 @@ def test_per_env_plants_of_the_wrong_count_or_an_impossible_one_are_refused() ->
 
 # --- run_episodes: bit for bit the scalar loop -----------------------------------------------
 
-FIELDS = ("t", "x", "x_ref", "x_meas", "voltage", "pressure", "x_dot")
+FIELDS = TRACE_FIELDS  # every sampled array, spool_voltage included
 BUILT_IN = ["pismc", "pismc_unsquared", "smc", "pid", "ppo", "sac", "td3"]
 # four rigs: seeds and plants mixed; the valve range differs for one (its own lane)
 SEEDS = [0, 3, 3, 11]
@@ -218,7 +223,7 @@ def test_a_controller_that_raises_fails_its_own_rigs_only() -> None:
     assert_same_trace(got[1][0], run_episode("pid", "step", 1, fidelity="ideal"))
 
 
-def test_a_simulation_error_in_the_batch_gives_every_rig_its_scalar_outcome(
+def test_a_simulation_error_in_the_python_loop_gives_every_rig_its_scalar_outcome(
         monkeypatch) -> None:
     calls = []
     original = PAMTrackVectorEnv.step
@@ -230,11 +235,42 @@ def test_a_simulation_error_in_the_batch_gives_every_rig_its_scalar_outcome(
         return original(self, actions)
 
     monkeypatch.setattr(PAMTrackVectorEnv, "step", failing)
-    got = _outcomes("pid", [preset(), preset().replace(M=0.9)])
+    hold = ("hold", _BatchHold)  # batched, no compiled step: the Python loop
+    got = _outcomes(hold, [preset(), preset().replace(M=0.9)])
     monkeypatch.undo()
     assert len(calls) == 100  # the batch stopped there; the rigs ran alone
     for i, plant in enumerate([preset(), preset().replace(M=0.9)]):
-        _same_outcome(got[i], "pid", i, plant)
+        _same_outcome(got[i], hold, i, plant)
+
+
+@pytest.mark.parametrize("ctrl, alone", [("pid", [1]), (("hold", _BatchHold), [0, 1])])
+def test_a_non_finite_integration_gives_every_rig_its_scalar_outcome(
+        monkeypatch, ctrl, alone) -> None:
+    # env 1 of the batch starts with a NaN velocity: its first step is non-finite (a
+    # SimulationError). The compiled loop takes that rig out alone, the Python loop
+    # every rig of the batch; run alone, each gets the scalar outcome.
+    original = PAMTrackVectorEnv.reset
+
+    def corrupted(self, **kw):
+        out = original(self, **kw)
+        self._sims[1, kernel.V] = np.nan
+        return out
+
+    seeds_alone = []
+    scalar = batched.run_episode
+
+    def counted(*args, **kw):
+        seeds_alone.append(args[2])
+        return scalar(*args, **kw)
+
+    monkeypatch.setattr(PAMTrackVectorEnv, "reset", corrupted)
+    monkeypatch.setattr(batched, "run_episode", counted)
+    plants = [preset(), preset().replace(M=0.9)]
+    got = _outcomes(ctrl, plants)
+    monkeypatch.undo()
+    assert sorted(seeds_alone) == alone
+    for i, plant in enumerate(plants):
+        _same_outcome(got[i], ctrl, i, plant)
 
 
 def test_a_controller_that_is_not_batched_runs_rig_by_rig() -> None:
@@ -308,3 +344,145 @@ def test_ctrl_c_keeps_the_runs_of_the_batches_that_finished() -> None:
     assert result.interrupted
     assert result.frame["controller"].tolist() == ["pid", "pid"]
     assert (result.frame["status"] == "ok").all()
+
+
+# --- the compiled loop (pam_gym.eval.rollout) ------------------------------------------------
+@njit
+def _hold_kernel(obs, k, out):
+    """A constant command k[0]; NaN for a rig whose measured gauge pressure (scaled)
+    passes k[1]; a RuntimeError at the k[3]-th sample (k[2] counts them)."""
+    k[2] += 1.0
+    if k[2] == k[3]:
+        raise RuntimeError("compiled controller bug")
+    bad = 0
+    for i in range(obs.shape[0]):
+        if obs[i, OBS_P_MEAS] > k[1]:
+            out[i, 0] = np.nan
+            bad += 1
+        else:
+            out[i, 0] = k[0]
+    return bad
+
+
+@dataclass(frozen=True)
+class _HoldGains:
+    level: float = gain(0.3, "1", "nonnegative")
+    limit: float = gain(math.inf, "1", "positive_or_inf")
+    boom: float = gain(math.inf, "samples", "positive_or_inf")
+
+
+class _CompiledHold(BaseBatchController):
+    """_BatchHold with its law as a numba kernel offered by compiled_step (a third-party
+    kernel: the compiled loop compiles it in this process)."""
+
+    name = "compiled_hold_test"
+    Gains = _HoldGains
+
+    def _reset_state(self) -> None:
+        g = self.gains
+        self._k = np.array([g.level, g.limit, 0.0, g.boom])
+
+    def compiled_step(self):
+        return _hold_kernel, (self._k,)
+
+
+@pytest.fixture()
+def no_python_steps(monkeypatch):
+    """The vector env's step must not be called: every batch runs in the compiled loop."""
+    def refused(self, actions):
+        raise AssertionError("the Python loop stepped a vector env")
+
+    monkeypatch.setattr(PAMTrackVectorEnv, "step", refused)
+
+
+@pytest.mark.parametrize("name", ["pismc", "pismc_unsquared", "smc", "pid"])
+def test_the_classical_controllers_run_in_the_compiled_loop(name) -> None:
+    assert has_compiled_step(controllers.make(name))
+
+
+def test_the_compiled_loop_gives_mixed_experiments_in_one_batch_their_scalar_traces(
+        no_python_steps) -> None:
+    # three controllers, each on three experiments of different lengths (rigs stop at
+    # their own length, through several noise-block refills) and four plants and labs
+    exps = ("step", "sine_1hz", "poly7")
+    rigs = tuple(batched.Rig(get(e), SEEDS[i], RIG_PLANTS[i], resolve_fidelity(RIG_LABS[i]))
+                 for e in exps for i in range(4))
+    jobs = [batched.Job(name, rigs) for name in ("pismc", "smc", "pid")]
+    got = batched.run_jobs(jobs, batch_size=64)  # one vector env
+    for job, outcomes in zip(jobs, got, strict=True):
+        for rig, trace in zip(rigs, outcomes, strict=True):
+            assert_same_trace(trace, run_episode(job.controller, rig.experiment, rig.seed,
+                                                 params=rig.params, fidelity=rig.lab))
+
+
+def test_the_compiled_loop_does_not_depend_on_its_chunk_length(monkeypatch,
+                                                               no_python_steps) -> None:
+    want = run_episodes("smc", "sine_1hz", seeds=[0, 1], plants=RIG_PLANTS[:2])
+    monkeypatch.setattr(rollout, "CHUNK_STEPS", 7)  # chunks end between noise refills
+    got = run_episodes("smc", "sine_1hz", seeds=[0, 1], plants=RIG_PLANTS[:2])
+    for a, b in zip(got, want, strict=True):
+        assert_same_trace(a, b)
+
+
+def test_a_kernel_that_is_not_built_in_runs_compiled_and_fails_per_rig(
+        no_python_steps) -> None:
+    ctrl = ("hold", _CompiledHold)
+    assert has_compiled_step(_CompiledHold())
+    plants = [preset(), preset().replace(M=0.9)]
+    for i, got in enumerate(_outcomes(ctrl, plants)):
+        _same_outcome(got, ctrl, i, plants[i])
+    # a non-finite command fails its rig; the others go on
+    nan = ("nan", lambda: _CompiledHold(limit=1.2))
+    plants = [preset(), preset().replace(Ps=600e3), preset().replace(Ps=300e3)]
+    got = _outcomes(nan, plants)
+    assert isinstance(got[1], NonFiniteCommandError)
+    assert not isinstance(got[0], Exception) and not isinstance(got[2], Exception)
+    for i, plant in enumerate(plants):
+        _same_outcome(got[i], nan, i, plant)
+    # the plant driven out of its range terminates its rig alone
+    full = ("full", lambda: _CompiledHold(level=1.0))
+    plants = [preset(), SOFT, preset().replace(M=0.9)]
+    got = _outcomes(full, plants)
+    assert isinstance(got[1], EpisodeTerminatedError)
+    for i, plant in enumerate(plants):
+        _same_outcome(got[i], full, i, plant)
+
+
+def test_a_compiled_kernel_that_raises_fails_its_own_rigs_only(no_python_steps) -> None:
+    boom = ("boom", lambda: _CompiledHold(boom=50))
+    jobs = [batched.Job(boom, tuple(batched.Rig(get(e), 0, preset(), LabConfig.ideal())
+                                    for e in ("step", "sine_1hz"))),
+            batched.Job("pid", (batched.Rig(get("step"), 1, preset(), LabConfig.ideal()),))]
+    got = batched.run_jobs(jobs, batch_size=8)  # all three rigs share one vector env
+    for outcome in got[0]:
+        assert type(outcome) is RuntimeError and str(outcome) == "compiled controller bug"
+    assert_same_trace(got[1][0], run_episode("pid", "step", 1, fidelity="ideal"))
+
+
+def test_ctrl_c_in_the_compiled_loop_keeps_the_batches_that_finished(monkeypatch) -> None:
+    from pam_gym.eval.suite import run_suite
+
+    original = rollout.LaneRollout.advance
+
+    def advance(self, steps=None):
+        if self._run is rollout._pismc_chunk and self.k > 1000:
+            raise KeyboardInterrupt
+        return original(self, steps)
+
+    monkeypatch.setattr(rollout.LaneRollout, "advance", advance)
+    monkeypatch.setattr(rollout, "CHUNK_STEPS", 500)
+    # pid's two rigs are one batch, pismc's the next: Ctrl-C in its third chunk
+    result = run_suite(["pid", "pismc"], ["step"], seeds=2, batch_size=2, progress=False)
+    assert result.interrupted
+    assert result.frame["controller"].tolist() == ["pid", "pid"]
+    assert (result.frame["status"] == "ok").all()
+
+
+def test_the_progress_counts_every_rigs_simulated_time_once(no_python_steps) -> None:
+    seconds = []
+    rigs = tuple(batched.Rig(get(e), 0, preset(), LabConfig.lab()) for e in ("step", "poly7"))
+    batched.run_jobs([batched.Job("pid", rigs), batched.Job(("boom", lambda: _CompiledHold(
+        boom=50)), rigs)], on_progress=seconds.append)
+    assert sum(seconds) == pytest.approx(2 * (get("step").duration_s
+                                              + get("poly7").duration_s))
+    assert len(seconds) > 4  # reported as the chunks go, not only at the end

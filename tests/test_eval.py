@@ -58,7 +58,21 @@ def test_run_episode_records_the_true_state_at_every_sample() -> None:
     assert np.array_equal(tr.error, tr.x - tr.x_ref)
     assert np.all(np.abs(tr.voltage) <= 2.5)
     assert list(tr.to_frame().columns) == ["t", "x", "x_ref", "x_meas", "voltage",
-                                           "pressure", "x_dot"]
+                                           "pressure", "x_dot", "spool_voltage"]
+    # ideal fidelity has no valve lag: the spool is the command held over each period
+    assert np.array_equal(tr.spool_voltage, tr.voltage)
+
+
+def test_the_lab_valves_spool_follows_the_command_with_its_first_order_lag() -> None:
+    tr = ev.run_episode("pismc", "sine_0.5hz", seed=0, fidelity="lab")
+    u, s = tr.voltage, tr.spool_voltage
+    assert s[0] == 0.0 and not np.array_equal(s, u)
+    # over a period with the command u_k held the spool moves from s_{k-1} towards u_k
+    # by the factor 1 - exp(-dt / tau), tau = 1 / (2 pi 109 Hz) (pam_gym.valve)
+    decay = math.exp(-1e-3 * 2.0 * math.pi * 109.0)
+    np.testing.assert_allclose(s[1:], u[1:] + (s[:-1] - u[1:]) * decay, rtol=0, atol=1e-9)
+    # a chattering command opens the valve only part of the way
+    assert np.abs(s).mean() < 0.8 * np.abs(u).mean()
 
 
 def test_lab_sensor_noise_is_what_the_controller_saw() -> None:
@@ -145,7 +159,7 @@ def _synthetic_step_trace(overshoot_m: float) -> Trace:
     u = np.zeros_like(t)
     u[1:] = np.where(np.arange(6000) % 2 == 0, 1.0, -1.0)  # chatter at 1 kHz
     return Trace("synthetic", "step", 0, 1e-3, t, x, x_ref, x, u, np.full_like(t, 2e5),
-                 np.zeros_like(t))
+                 np.zeros_like(t), u)
 
 
 def test_score_of_a_synthetic_step() -> None:

@@ -107,23 +107,41 @@ def test_valve_reversals_count_sign_changes_outside_deadband() -> None:
         m.valve_reversals_per_s(u, 0.0)
 
 
-def test_air_used_integrates_the_fill_flow_only() -> None:
+def test_air_used_integrates_the_fill_flow_through_the_spool_only() -> None:
     p = preset("reconstructed")
     pa = p.as_array()
-    n = 1000  # 1 s at full fill against atmospheric chamber pressure: choked flow
-    u = np.full(n, 2.5)
-    pr = np.full(n, p.Patm)
+    n = 1000  # 1 s (n + 1 samples) fully open against atmospheric chamber pressure: choked
+    s = np.full(n + 1, 2.5)
+    pr = np.full(n + 1, p.Patm)
     expected_g = mass_flow(2.5, p.Patm, pa) * n * DT * 1e3
-    assert m.air_used_g(u, pr, DT, p) == pytest.approx(expected_g, rel=1e-12)
+    assert m.air_used_g(s, pr, DT, p) == pytest.approx(expected_g, rel=1e-12)
     # by hand: Kav u C1 Cf Ps / sqrt(T), kg/s
     choked = p.Kav * 2.5 * p.C1 * p.Cf * p.Ps / math.sqrt(p.T)
-    assert m.air_used_g(u, pr, DT, p) == pytest.approx(choked * 1e3, rel=1e-9)
-    # venting (u < 0) draws no supply air; a half-fill half-vent run uses half
-    assert m.air_used_g(-u, pr, DT, p) == 0.0
-    half = np.where(np.arange(n) % 2 == 0, 2.5, -2.5)
+    assert m.air_used_g(s, pr, DT, p) == pytest.approx(choked * 1e3, rel=1e-9)
+    # venting (s < 0) draws no supply air; a spool open every other sample: half
+    assert m.air_used_g(-s, pr, DT, p) == 0.0
+    half = np.where(np.arange(n + 1) % 2 == 0, 2.5, -2.5)
     assert m.air_used_g(half, pr, DT, p) == pytest.approx(expected_g / 2)
     with pytest.raises(ValueError, match="one length"):
-        m.air_used_g(u, pr[:-1], DT, p)
+        m.air_used_g(s, pr[:-1], DT, p)
+    with pytest.raises(ValueError, match="dt_s = 0.0 must be > 0"):
+        m.air_used_g(s, pr, 0.0, p)
+
+
+def test_air_used_is_second_order_on_a_lagged_spool() -> None:
+    # the spool opening from rest after a step command: s(t) = u (1 - exp(-t / tau)),
+    # at a constant choked pressure the flow is Kav s(t) Psi and its integral is exact
+    p = preset("reconstructed")
+    u, tau, t_end = 2.0, 1.0 / (2.0 * math.pi * 109.0), 0.02
+    psi_choked = mass_flow(1.0, p.Patm, p.as_array())  # kg/s per volt of opening
+    exact_g = psi_choked * u * (t_end - tau * (1.0 - math.exp(-t_end / tau))) * 1e3
+    errors = []
+    for dt in (1e-3, 5e-4):
+        t = np.arange(round(t_end / dt) + 1) * dt
+        spool = u * (1.0 - np.exp(-t / tau))
+        errors.append(abs(m.air_used_g(spool, np.full(t.size, p.Patm), dt, p) - exact_g))
+    assert errors[0] < 0.01 * exact_g  # 1 kHz sampling: within 1 %
+    assert errors[1] == pytest.approx(errors[0] / 4, rel=0.1)  # trapezoid: O(dt^2)
 
 
 def test_experiments_match_the_documented_windows() -> None:
