@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from pam_gym import controllers
-from pam_gym.baselines.config import default_config_path
+from pam_gym.baselines.config import NATIVE_WRAPPER, default_config_path
 from pam_gym.eval.cli import main as pam_eval
 
 BIN = Path(sys.executable).parent
@@ -30,20 +30,31 @@ def _pam_eval_command() -> list[str]:
     return [str(script)] if script.is_file() else [sys.executable, "-m", "pam_gym.eval"]
 
 
-@pytest.fixture(scope="module")
-def zoo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("zoo")
+def _zoo_train(root: Path, *params: str) -> Path:
+    """A tiny rl-zoo3 PPO run in ``root/logs`` (extra ``-params`` appended); its folder."""
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "PAM-Track-v0",
            "--gym-packages", "pam_gym", "--conf-file", str(default_config_path("ppo")),
            "-n", "2048", "-f", str(root / "logs"), "--seed", "0", "--num-threads", "1",
            "--verbose", "0", "--eval-freq", "1024", "--eval-episodes", "1",
            "--n-eval-envs", "1",
            "--env-kwargs", "control_hz:100.0", "random_duration_s:1.0", "reference:'random'",
-           "-params", "n_envs:2", "n_steps:256", "batch_size:256", "n_epochs:1"]
+           "-params", "n_envs:2", "n_steps:256", "batch_size:256", "n_epochs:1", *params]
     proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
     (run,) = (root / "logs" / "ppo").glob("PAM-Track-v0_*")
     return run
+
+
+@pytest.fixture(scope="module")
+def zoo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _zoo_train(tmp_path_factory.mktemp("zoo"))
+
+
+@pytest.fixture(scope="module")
+def zoo_native_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same run on the native vector env, asked for as docs/rl.md says."""
+    return _zoo_train(tmp_path_factory.mktemp("zoo_native"),
+                      f"vec_env_wrapper:'{NATIVE_WRAPPER}'")
 
 
 def test_rl_zoo3_leaves_the_layout_pam_eval_reads(zoo_run):
@@ -101,3 +112,21 @@ def test_an_rl_zoo3_run_without_its_vecnormalize_is_refused_naming_the_file(
     assert err.count("\n") == 1 and err.startswith("pam-eval: error: --model")
     assert str(run / "PAM-Track-v0" / "vecnormalize.pkl") in err
     assert captured.out == "" and not out.exists()  # nothing ran, nothing written
+
+
+def test_rl_zoo3_with_the_native_wrapper_trains_on_the_native_env_to_the_same_weights(
+        zoo_run, zoo_native_run):
+    import torch
+    from stable_baselines3 import PPO
+
+    # rl-zoo3's Monitor files stay empty; the VecMonitor over the native env logged the
+    # episodes (2048 steps of 100-step episodes in 2 envs: 20, the rest unfinished).
+    episodes = (zoo_native_run / "native.monitor.csv").read_text().splitlines()[2:]
+    assert len(episodes) == 20
+    per_env = sorted(zoo_native_run.glob("[0-9].monitor.csv"))
+    assert len(per_env) == 2 and all(len(p.read_text().splitlines()) == 2 for p in per_env)
+    assert not (zoo_run / "native.monitor.csv").exists()
+    weights = [torch.cat([p.detach().flatten() for p in
+                          PPO.load(run / "PAM-Track-v0.zip", device="cpu").policy.parameters()])
+               for run in (zoo_run, zoo_native_run)]
+    assert torch.equal(weights[0], weights[1])

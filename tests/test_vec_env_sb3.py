@@ -177,7 +177,12 @@ def test_set_attr_and_env_method_act_on_all_envs_or_refuse():
         native.set_attr("reference", "step")
     with pytest.raises(ValueError, match="reset"):
         native.env_method("reset")
-    assert native.env_method("__len__") if hasattr(native.vector_env, "__len__") else True
+    drawn = NativeVecEnv(3, render_mode="rgb_array")
+    drawn.reset()
+    frames = drawn.env_method("render")  # called once; its result given for each env
+    assert len(frames) == 3 and frames[0] is frames[1] is frames[2]
+    assert len(frames[0]) == 3 and frames[0][0].shape == (400, 720, 3)
+    drawn.close()
     with pytest.raises(IndexError):
         native.get_attr("params", indices=[3])
 
@@ -350,3 +355,30 @@ def test_pam_train_seeds_and_seed_together_are_refused(tmp_path, capsys):
     assert stop.value.code == 2
     assert "not allowed with" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_in_a_seeds_run_keeps_the_finished_seeds_and_checkpoints_the_stopped_one(
+        tmp_path, monkeypatch, capsys):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    import pam_gym.baselines.train as bt
+
+    class InterruptSeed1(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.model.seed == 1 and self.num_timesteps >= 64:
+                raise KeyboardInterrupt
+            return True
+
+    real = bt._callbacks
+    monkeypatch.setattr(bt, "_callbacks", lambda *a, **k: [*real(*a, **k), InterruptSeed1()])
+    out = tmp_path / "runs"
+    code = main(["--algo", "ppo", "--seeds", "0-2", "--out", str(out), "--timesteps", "256",
+                 "--config", str(_tiny_ppo(tmp_path)), "--eval-freq", "0",
+                 "--eval-episodes", "1", "--no-progress"])
+    assert code == 130
+    err = capsys.readouterr().err
+    assert "at seed 1; seed(s) 0 finished" in err
+    assert json.loads((out / "seed_0" / "model_card.json").read_text())["status"] == "done"
+    stopped = json.loads((out / "seed_1" / "model_card.json").read_text())
+    assert stopped["status"] == "interrupted" and stopped["checkpoint"] in err
+    assert not (out / "seed_2").exists()
