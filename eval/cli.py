@@ -81,8 +81,9 @@ def _parser() -> ArgumentParser:
                    "sample std")
     p.add_argument("--seed-start", type=seed, metavar="S",
                    help="first seed, 0 to 2^63 - 1 (default 0)")
-    p.add_argument("--fidelity", choices=("lab", "ideal"), default="lab",
-                   help="lab: the paper's rig (valve lag, sensor noise); ideal: none")
+    p.add_argument("--fidelity", choices=("lab", "ideal", "rig"), default="lab",
+                   help="lab: the paper's rig (valve lag, sensor noise); ideal: none; rig: "
+                   "lab plus hysteresis, friction, line, heat transfer, valve non-idealities")
     p.add_argument("--params", default="reconstructed", metavar="PRESET",
                    help="plant preset: reconstructed (default) or geometry_fixed")
     p.add_argument("--gains", nargs="+", metavar="FILE.json|NAME",

@@ -8,6 +8,7 @@ plugins from entry points), so ``gym.make("PAM-Track-v0")`` and
 from pam_gym.lab import FIDELITIES, LabConfig
 from pam_gym.params import PRESET_NAMES, PAMParams, preset, resolve_params
 from pam_gym.registration import ENV_ID, register_envs
+from pam_gym.rig import RigConfig
 
 register_envs()
 
@@ -20,5 +21,6 @@ __all__ = [
     "preset",
     "register_envs",
     "resolve_params",
+    "RigConfig",
 ]
 __version__ = "0.1.0"

@@ -7,7 +7,10 @@ time, evaluates the reference (:func:`pam_gym.references.evaluate_segment` on th
 env's current segment, kept in its state), reads the sensors
 (:func:`pam_gym.sensors.measure`), writes the observation
 (:func:`pam_gym.observation.fill_observation`) and the reward
-(:func:`pam_gym.observation.reward`) and checks the physical range. The scalar env's
+(:func:`pam_gym.observation.reward`) and checks the physical range. An env at fidelity
+``rig`` (a :class:`pam_gym.rig.RigConfig` with some element on) is integrated by
+:func:`_integrate_rig` instead, one env at a time: the rig tier's state, RK4 with sub-steps
+of at most 0.1 ms, the line's delay ring and the I/O latency (:mod:`pam_gym.rig`). The scalar env's
 :func:`step_one` runs the three on one env; :func:`step_batch` runs them on the envs of
 the vector env in blocks of :data:`LANES`, integrating the envs of a block in lockstep
 so that the CPU overlaps their independent chains of arithmetic. Every env goes
@@ -36,6 +39,16 @@ REWARD                reward of the last step                                   
 DT, H, N_SUB          control period, integration sub-step, sub-steps per period s, s, 1
 SPOOL_HALF            exp(-H / (2 tau)) of the spool lag, 0 for none            1
 SUBSTEPS              sub-steps the env integrates in this step (0: none)       1
+RIG_ON                1: the rig tier's integrator (:func:`_integrate_rig`)     1
+VALVE_CMD             the command the valve acts on this period (I/O latency)  V
+LAT_Q0, LAT_Q1        commands 1 and 2 samples old, on their way to the valve  V
+T_GAS                 chamber gas temperature (the rig's heat transfer)        K
+F_H1 ... F_H4         the braid's four Maxwell-slip forces                     N
+F_FRIC                the guide's friction force                               N
+LINE_STAGES           the line's delay in RK4 stage steps (half a sub-step)    1
+RING_POS              slot of RING holding the spool opening at TIME           index
+RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)  SI
+RING ...              the line's delay ring: spool opening at every stage time V
 POS_STD, POS_Q        position noise (1 sigma) and quantum                      m
 PR_STD, PR_Q          pressure noise (1 sigma) and quantum                      Pa
 W_U, W_DU             reward weights on a^2 and (a - a_prev)^2                  1
@@ -70,12 +83,15 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from pam_gym._index import PATM, PS, U_MAX
+from pam_gym._index import PATM, PS, U_MAX, T
+from pam_gym._rig_index import N_Q, Q_FRIC, Q_FRIC_FC, Q_HYST, Q_LATENCY, Q_LINE, Q_LINE_PHI
 from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
 from pam_gym.observation import fill_observation, reward
 from pam_gym.references import evaluate_segment, find_segment, next_segment
+from pam_gym.rig import DELAY_RING_SLOTS, RigConfig, line_delay_stages, rig_substeps
+from pam_gym.rig_dynamics import hysteresis_bound, rig_derivative
 from pam_gym.sensors import measure
 from pam_gym.valve import spool_decay
 
@@ -111,7 +127,12 @@ PRE_X, PRE_V, PRE_P, PRE_U = range(23, 27)
 RATE = 27
 SEGMENT = 28
 SUBSTEPS = 29
-N_SIM = 30
+RIG_ON, VALVE_CMD, LAT_Q0, LAT_Q1, T_GAS = range(30, 35)
+F_H1, F_H2, F_H3, F_H4, F_FRIC = range(35, 40)
+LINE_STAGES, RING_POS = 40, 41
+RIG_Q = 42  # N_Q slots
+RING = RIG_Q + N_Q  # DELAY_RING_SLOTS slots
+N_SIM = RING + DELAY_RING_SLOTS
 
 #: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
 #: of 1, 2, 4 and 8, 4 was the fastest on the project's machine.
@@ -203,15 +224,21 @@ def configure(
 ) -> None:
     """Write the per-episode constants of one env into its ``sim`` vector.
 
+    A :class:`pam_gym.rig.RigConfig` with some element on switches the env to the rig
+    tier's integrator and sub-steps (:func:`pam_gym.rig.rig_substeps`); any other
+    :class:`LabConfig` (a RigConfig with every element off included) is integrated as
+    fidelity ``lab``.
+
     :param sim: the env's state vector (N_SIM,), float64, written in place.
     :param p: packed parameters of this episode's plant (they set the sub-step).
-    :param lab: the lab elements of this episode.
+    :param lab: the lab elements of this episode (and the rig's, if a RigConfig).
     :param control_hz: control rate, Hz.
     :param reward_weights: (w_u, w_du), dimensionless.
     :param n_steps: episode length, steps.
     """
     dt = 1.0 / control_hz
-    n_sub, h = substeps_for(dt, p)
+    rig = isinstance(lab, RigConfig) and lab.any_on
+    n_sub, h = rig_substeps(dt, p) if rig else substeps_for(dt, p)
     sim[DT] = dt
     sim[RATE] = control_hz
     sim[H] = h
@@ -225,6 +252,17 @@ def configure(
     sim[W_U] = reward_weights[0]
     sim[W_DU] = reward_weights[1]
     sim[N_STEPS] = n_steps
+    sim[RIG_ON] = 1.0 if rig else 0.0
+    if rig:
+        sim[RIG_Q:RIG_Q + N_Q] = lab.as_array(p)
+        stages = line_delay_stages(lab.line_delay_s, h)
+        if stages + 3 > DELAY_RING_SLOTS:  # RigConfig's limits keep it inside: never capped
+            raise ValueError(
+                f"the line's delay of {lab.line_delay_s * 1e3:.4g} ms is {stages} stage steps "
+                f"of {h * 5e5:.3g} us, more than the delay ring's {DELAY_RING_SLOTS - 3}; "
+                "shorten the line or raise the sub-step"
+            )
+        sim[LINE_STAGES] = stages
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -266,7 +304,10 @@ def _step_one(sim, p, breaks, coefs, sines, noise, obs, action, w):
     status = _begin_step(sim, p, action)
     if status:
         return status
-    _integrate(sim.reshape((1, N_SIM)), p.reshape((1, p.shape[0])), 0, 1, w)
+    if sim[RIG_ON] != 0.0:
+        _integrate_rig(sim, p)
+    else:
+        _integrate(sim.reshape((1, N_SIM)), p.reshape((1, p.shape[0])), 0, 1, w)
     return _end_step(sim, p, breaks, coefs, sines, noise, obs, action)
 
 
@@ -338,6 +379,19 @@ def _reset(sim, p, breaks, coefs, sines, noise, obs):
     sim[PRE_V] = 0.0
     sim[PRE_P] = pressure
     sim[PRE_U] = 0.0
+    if sim[RIG_ON] != 0.0:  # the rig's elements at rest, nothing on its way to the valve
+        sim[VALVE_CMD] = 0.0
+        sim[LAT_Q0] = 0.0
+        sim[LAT_Q1] = 0.0
+        sim[T_GAS] = p[T]
+        sim[F_H1] = 0.0
+        sim[F_H2] = 0.0
+        sim[F_H3] = 0.0
+        sim[F_H4] = 0.0
+        sim[F_FRIC] = 0.0
+        sim[RING_POS] = 0.0
+        for i in range(DELAY_RING_SLOTS):
+            sim[RING + i] = 0.0
     fill_observation(obs, xm, pm, xr, vr, ar, jr, 0.0, 0.0)
 
 
@@ -357,6 +411,19 @@ def _begin_step(sim, p, action):
     sim[PRE_P] = sim[P]
     sim[PRE_U] = sim[U_SPOOL]
     sim[VOLTAGE] = u
+    if sim[RIG_ON] != 0.0:  # I/O latency: the valve acts on the command of LATENCY samples ago
+        latency = sim[RIG_Q + Q_LATENCY]
+        if latency == 0.0:
+            c = u
+        elif latency == 1.0:
+            c = sim[LAT_Q0]
+            sim[LAT_Q0] = u
+        else:
+            c = sim[LAT_Q1]
+            sim[LAT_Q1] = sim[LAT_Q0]
+            sim[LAT_Q0] = u
+        sim[VALVE_CMD] = c
+        u = c
     if sim[SPOOL_HALF] == 0.0:
         sim[U_SPOOL] = u  # no lag: the spool is the command (as in advance())
     sim[SUBSTEPS] = sim[N_SUB]
@@ -391,8 +458,8 @@ def _integrate(sims, params, e0, e1, w):
         w[_SCMD, j] = sim[VOLTAGE]
         w[_SH, j] = sim[H]
         w[_SHALF, j] = sim[SPOOL_HALF]
-        w[_SN, j] = sim[SUBSTEPS]
-        n_max = max(n_max, int(sim[SUBSTEPS]))
+        w[_SN, j] = sim[SUBSTEPS] if sim[RIG_ON] == 0.0 else 0.0  # rig: _integrate_rig
+        n_max = max(n_max, int(w[_SN, j]))
     for step in range(n_max):
         for j in range(m):  # k1 at the start of the sub-step
             if step < w[_SN, j]:
@@ -448,6 +515,82 @@ def _integrate(sims, params, e0, e1, w):
             sim[V] = w[_SV, j]
             sim[P] = w[_SP, j]
             sim[U_SPOOL] = w[_SU, j]
+
+
+@njit(cache=True, inline="always")
+def _integrate_rig(sim, p):
+    """Phase 2 at fidelity ``rig``: SUBSTEPS RK4 sub-steps of H seconds of one env.
+
+    The state is :mod:`pam_gym.rig_dynamics`'s (x, v, P, T_g, four Maxwell-slip forces and
+    the friction force), the right-hand side :func:`pam_gym.rig_dynamics.rig_derivative`.
+    The valve acts on VALVE_CMD (the command after the I/O latency) through the spool lag,
+    integrated exactly as in :func:`_integrate`. With the line on, the spool opening at
+    each RK4 stage time (half a sub-step apart) is written into the ring, and the flow
+    sees ``phi`` times the one LINE_STAGES stage steps earlier. After each sub-step P is
+    clamped to [Patm, Ps] and each elastoplastic force to its bound (exact for them).
+    """
+    q = sim[RIG_Q:RIG_Q + N_Q]
+    x, v, pr, tg = sim[X], sim[V], sim[P], sim[T_GAS]
+    f1, f2, f3, f4, ff = sim[F_H1], sim[F_H2], sim[F_H3], sim[F_H4], sim[F_FRIC]
+    us = sim[U_SPOOL]
+    c = sim[VALVE_CMD]
+    h = sim[H]
+    half = sim[SPOOL_HALF]
+    full = half * half
+    n = int(sim[SUBSTEPS])
+    line = q[Q_LINE] != 0.0
+    phi = q[Q_LINE_PHI]
+    lag = int(sim[LINE_STAGES])
+    pos = int(sim[RING_POS])
+    size = DELAY_RING_SLOTS
+    h2 = 0.5 * h
+    sixth = h / 6.0
+    for _ in range(n):
+        um = c + (us - c) * half
+        ub = c + (us - c) * full
+        if line:  # the spool at t + h/2 and t + h enter the ring; the flow sees it lag late
+            sim[RING + (pos + 1) % size] = um
+            sim[RING + (pos + 2) % size] = ub
+            sa = phi * sim[RING + (pos - lag + size) % size]
+            sm = phi * sim[RING + (pos + 1 - lag + size) % size]
+            sb = phi * sim[RING + (pos + 2 - lag + size) % size]
+            pos = (pos + 2) % size
+        else:
+            sa, sm, sb = us, um, ub
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = rig_derivative(x, v, pr, tg, f1, f2, f3, f4, ff,
+                                                            sa, p, q)
+        a1 += 0.0  # as _integrate (advance()'s accel_bias = 0)
+        b0, b1, b2, b3, b4, b5, b6, b7, b8 = rig_derivative(
+            x + h2 * a0, v + h2 * a1, pr + h2 * a2, tg + h2 * a3, f1 + h2 * a4, f2 + h2 * a5,
+            f3 + h2 * a6, f4 + h2 * a7, ff + h2 * a8, sm, p, q)
+        b1 += 0.0
+        c0, c1, c2, c3, c4, c5, c6, c7, c8 = rig_derivative(
+            x + h2 * b0, v + h2 * b1, pr + h2 * b2, tg + h2 * b3, f1 + h2 * b4, f2 + h2 * b5,
+            f3 + h2 * b6, f4 + h2 * b7, ff + h2 * b8, sm, p, q)
+        c1 += 0.0
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = rig_derivative(
+            x + h * c0, v + h * c1, pr + h * c2, tg + h * c3, f1 + h * c4, f2 + h * c5,
+            f3 + h * c6, f4 + h * c7, ff + h * c8, sb, p, q)
+        d1 += 0.0
+        x = x + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        v = v + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        pr = pr + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        pr = min(max(pr, p[PATM]), p[PS])  # the valve can do neither
+        tg = tg + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        if q[Q_HYST] != 0.0:
+            bound = hysteresis_bound(pr, p, q)
+            f1 = min(max(f1 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4), -bound), bound)
+            f2 = min(max(f2 + sixth * (a5 + 2.0 * b5 + 2.0 * c5 + d5), -bound), bound)
+            f3 = min(max(f3 + sixth * (a6 + 2.0 * b6 + 2.0 * c6 + d6), -bound), bound)
+            f4 = min(max(f4 + sixth * (a7 + 2.0 * b7 + 2.0 * c7 + d7), -bound), bound)
+        if q[Q_FRIC] != 0.0:
+            fc = q[Q_FRIC_FC]
+            ff = min(max(ff + sixth * (a8 + 2.0 * b8 + 2.0 * c8 + d8), -fc), fc)
+        us = ub
+    sim[X], sim[V], sim[P], sim[T_GAS] = x, v, pr, tg
+    sim[F_H1], sim[F_H2], sim[F_H3], sim[F_H4], sim[F_FRIC] = f1, f2, f3, f4, ff
+    sim[U_SPOOL] = us
+    sim[RING_POS] = pos
 
 
 @njit(cache=True, inline="always")
@@ -516,6 +659,8 @@ def _step_range(e0, e1, sims, params, breaks, coefs, sines, sizes, noise, obs, a
         _integrate(sims, params, b0, b1, w)
         for e in range(b0, b1):
             sim = sims[e]
+            if sim[RIG_ON] != 0.0 and sim[SUBSTEPS] > 0.0:
+                _integrate_rig(sim, params[e])
             if sim[SUBSTEPS] > 0.0:  # stepped: finish the step
                 status[e] = _end_step(sim, params[e], breaks[e][: sizes[e, 0]],
                                       coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]],

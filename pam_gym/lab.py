@@ -62,7 +62,7 @@ class LabConfig:
     pressure_quantum_pa: float = _PRESSURE_PA_PER_VOLT * _DAQ_VOLTS_PER_CODE
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
+        for f in dataclasses.fields(LabConfig):  # a subclass (RigConfig) checks its own
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or math.isnan(value) or value < 0.0:
                 raise ValueError(
@@ -94,11 +94,14 @@ class LabConfig:
         return dataclasses.replace(self, **changes)
 
 
-FIDELITIES: tuple[str, ...] = ("lab", "ideal")
+FIDELITIES: tuple[str, ...] = ("lab", "ideal", "rig")
 
 
 def resolve_fidelity(fidelity: str | LabConfig) -> LabConfig:
-    """``"lab"``, ``"ideal"`` or a :class:`LabConfig` -> a :class:`LabConfig`.
+    """``"lab"``, ``"ideal"``, ``"rig"`` or a :class:`LabConfig` -> a :class:`LabConfig`.
+
+    ``"rig"`` is :class:`pam_gym.rig.RigConfig` at its defaults: the lab plus the elements
+    of a real rig that the paper's model lacks (a ``RigConfig`` is a ``LabConfig``).
 
     :raises ValueError: for any other value, listing the valid names.
     """
@@ -108,6 +111,11 @@ def resolve_fidelity(fidelity: str | LabConfig) -> LabConfig:
         return LabConfig.lab()
     if fidelity == "ideal":
         return LabConfig.ideal()
+    if fidelity == "rig":
+        from pam_gym.rig import RigConfig  # rig.py builds on this module
+
+        return RigConfig()
     raise ValueError(
-        f"unknown fidelity {fidelity!r}; valid: 'lab', 'ideal', or a pam_gym.LabConfig"
+        f"unknown fidelity {fidelity!r}; valid: 'lab', 'ideal', 'rig', or a "
+        "pam_gym.LabConfig (a pam_gym.RigConfig is one)"
     )

@@ -51,6 +51,33 @@ come last in the draw order, so switching them on leaves the first seven draws o
 unchanged. More damping or friction, or a lighter payload, makes the plant stiffer: the
 env then takes more RK4 sub-steps per period (:func:`pam_gym.dynamics.max_stable_substep`)
 and runs slower.
+
+At fidelity ``rig`` (a :class:`pam_gym.rig.RigConfig` with some element on),
+``randomize=True`` also draws the rig's elements: ``DomainRandomization(rig=
+RigRandomization())``, the ranges below (absolute, in the unit of the name, each a
+:class:`pam_gym.rig.RigConfig` field), drawn after the twelve fields above in this order
+(one ``rng.uniform`` each; the latency ``rng.integers(low, high + 1)``, whole samples).
+An element that is switched off keeps its drawn parameters unused; a rig with every
+element off draws none of them (it is fidelity ``lab``).
+
+=========================  ====================  ============================================
+rig field                  default range         what it draws
+=========================  ====================  ============================================
+``hysteresis_beta``        0 .. 0.06             braid breakaway force / muscle force
+``hysteresis_length_m``    0.0003 .. 0.0015      slip length d_h, m
+``friction_force_n``       0 .. 3                guide Coulomb force, N
+``line_length_m``          0.2 .. 2              line length, m (delay 0.58 .. 5.83 ms)
+``line_dead_volume_m3``    2e-06 .. 3e-05        dead volume, m^3 (2 .. 30 cm^3)
+``line_attenuation``       0.95 .. 1             the line's attenuation phi
+``heat_transfer_w_per_k``  0.05 .. 1             wall heat transfer hA, W/K
+``valve_dead_band_v``      0 .. 0.1              valve dead band, V
+``valve_offset_v``         -0.03 .. 0.03         spool null offset, V
+``valve_vent_gain``        0.85 .. 1.15          vent flow factor
+``valve_flow_exponent``    0.8 .. 1.3            flow exponent n_f
+``valve_leak_supply_m2``   0 .. 3e-08            null leak to the supply, m^2 (0 .. 0.03 mm^2)
+``valve_leak_exhaust_m2``  0 .. 3e-08            null leak to the exhaust, m^2
+``io_latency_samples``     0 .. 2                I/O latency, whole control samples
+=========================  ====================  ============================================
 """
 
 from __future__ import annotations
@@ -66,8 +93,9 @@ import numpy as np
 from pam_gym.lab import LabConfig
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.quantities import QUANTITIES
+from pam_gym.rig import RigConfig
 
-__all__ = ["DomainRandomization", "Relative", "resolve_randomization"]
+__all__ = ["DomainRandomization", "Relative", "RigRandomization", "resolve_randomization"]
 
 
 @dataclass(frozen=True)
@@ -92,6 +120,105 @@ Range = tuple[float, float]
 
 
 @dataclass(frozen=True)
+class RigRandomization:
+    """Uniform ranges for the rig tier's elements (module's second table).
+
+    Each field is a :class:`pam_gym.rig.RigConfig` field, an absolute range
+    ``(low, high)`` in that field's unit, or None (not randomised).
+
+    :param hysteresis_beta: braid breakaway fraction, dimensionless.
+    :param hysteresis_length_m: Maxwell-slip length d_h, m.
+    :param friction_force_n: guide Coulomb force, N.
+    :param line_length_m: line length, m (at most 2).
+    :param line_dead_volume_m3: dead volume, m^3.
+    :param line_attenuation: the line's attenuation, dimensionless.
+    :param heat_transfer_w_per_k: hA, W/K.
+    :param valve_dead_band_v: dead band, V. :param valve_offset_v: null offset, V.
+    :param valve_vent_gain: vent flow factor. :param valve_flow_exponent: n_f.
+    :param valve_leak_supply_m2: leak to supply, m^2.
+    :param valve_leak_exhaust_m2: leak to exhaust, m^2.
+    :param io_latency_samples: I/O latency, whole samples (integer bounds).
+    :raises ValueError: a range that is not two finite numbers with low <= high, a
+        Relative range, or latency bounds that are not integers (limits: :meth:`check`).
+    """
+
+    hysteresis_beta: Range | None = (0.0, 0.06)
+    hysteresis_length_m: Range | None = (0.3e-3, 1.5e-3)
+    friction_force_n: Range | None = (0.0, 3.0)
+    line_length_m: Range | None = (0.2, 2.0)
+    line_dead_volume_m3: Range | None = (2e-6, 30e-6)
+    line_attenuation: Range | None = (0.95, 1.0)
+    heat_transfer_w_per_k: Range | None = (0.05, 1.0)
+    valve_dead_band_v: Range | None = (0.0, 0.1)
+    valve_offset_v: Range | None = (-0.03, 0.03)
+    valve_vent_gain: Range | None = (0.85, 1.15)
+    valve_flow_exponent: Range | None = (0.8, 1.3)
+    valve_leak_supply_m2: Range | None = (0.0, 0.03e-6)
+    valve_leak_exhaust_m2: Range | None = (0.0, 0.03e-6)
+    io_latency_samples: Range | None = (0, 2)
+
+    def __post_init__(self) -> None:
+        for name in _RIG_FIELDS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, Relative):
+                raise ValueError(
+                    f"rig randomisation {name} = {value} must be an absolute (low, high) in "
+                    "the unit of its name; Relative ranges are for DomainRandomization's "
+                    "plant and sensor fields"
+                )
+            low, high = _check_range(f"rig {name}", value)
+            if name == "io_latency_samples" and not (low.is_integer() and high.is_integer()):
+                raise ValueError(
+                    f"rig randomisation io_latency_samples = {value!r} must be whole samples, "
+                    "e.g. (0, 2)"
+                )
+            object.__setattr__(self, name, (low, high))
+
+    def ranges(self) -> dict[str, Range | None]:
+        """Field name -> its range or None, in the draw order."""
+        return {name: getattr(self, name) for name in _RIG_FIELDS}
+
+    def sample(self, rng: np.random.Generator, rig: RigConfig) -> RigConfig:
+        """Draw one episode's rig around ``rig``, every field in the table's order.
+
+        :param rng: the only source of randomness. :param rig: the nominal rig.
+        """
+        changes: dict[str, float | int] = {}
+        for name in _RIG_FIELDS:
+            bounds = getattr(self, name)
+            if bounds is None:
+                continue
+            if name == "io_latency_samples":
+                changes[name] = int(rng.integers(int(bounds[0]), int(bounds[1]) + 1))
+            else:
+                changes[name] = float(rng.uniform(bounds[0], bounds[1]))
+        return rig.replace(**changes) if changes else rig
+
+    def check(self) -> None:
+        """Fail now if an end of a range is not a valid rig (:class:`RigConfig`).
+
+        :raises ValueError: naming the field, the value and what is violated.
+        """
+        for name in _RIG_FIELDS:
+            bounds = getattr(self, name)
+            for value in bounds or ():
+                if name == "io_latency_samples":
+                    value = int(value)
+                try:
+                    RigConfig().replace(**{name: value})
+                except ValueError as err:
+                    raise ValueError(
+                        f"domain randomisation reaches an impossible rig at {name} = "
+                        f"{value:g}: {err}. Narrow that range."
+                    ) from None
+
+
+_RIG_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RigRandomization))
+
+
+@dataclass(frozen=True)
 class DomainRandomization:
     """Uniform ranges for the per-episode plant and sensors (module table).
 
@@ -110,6 +237,8 @@ class DomainRandomization:
     :param valve_bandwidth_hz: valve spool bandwidth, Hz (default off).
     :param position_quantum_um: position resolution, um (default off).
     :param pressure_quantum_pa: pressure resolution, Pa (default off).
+    :param rig: the rig tier's ranges (:class:`RigRandomization`), drawn after the
+        others; only for a rig at fidelity ``rig``. None (default): not randomised.
     :raises ValueError: a range that is not two finite numbers with low <= high, or a
         factor that is not > 0 (physical limits: :meth:`check`).
     """
@@ -126,12 +255,17 @@ class DomainRandomization:
     valve_bandwidth_hz: Range | Relative | None = None
     position_quantum_um: Range | Relative | None = None
     pressure_quantum_pa: Range | Relative | None = None
+    rig: RigRandomization | None = None
 
     def __post_init__(self) -> None:
         for name in _FIELDS:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _check_range(name, value))
+        if self.rig is not None and not isinstance(self.rig, RigRandomization):
+            raise ValueError(
+                f"domain randomisation rig = {self.rig!r} must be a RigRandomization or None"
+            )
 
     @classmethod
     def none(cls) -> DomainRandomization:
@@ -143,7 +277,7 @@ class DomainRandomization:
         return dataclasses.replace(self, **changes)
 
     def ranges(self) -> dict[str, Range | Relative | None]:
-        """Field name -> its range or None, in the draw order."""
+        """Field name -> its range or None, in the draw order (the rig's: ``rig.ranges()``)."""
         return {name: getattr(self, name) for name in _FIELDS}
 
     def sample(
@@ -160,7 +294,8 @@ class DomainRandomization:
         :param params: nominal plant; None = preset ``reconstructed``.
         :param lab: nominal lab; None = ``LabConfig.lab()``.
         :return: (plant, lab) for the episode.
-        :raises ValueError: a drawn value that the plant or rig refuses.
+        :raises ValueError: a drawn value that the plant or rig refuses, or rig ranges
+            with a nominal lab that is not a :class:`pam_gym.rig.RigConfig`.
         """
         if not isinstance(rng, np.random.Generator):
             raise ValueError(
@@ -183,8 +318,16 @@ class DomainRandomization:
                 value = float(rng.uniform(q.to_field(bounds[0], params),
                                           q.to_field(bounds[1], params)))
             (plant if q.target == "plant" else rig)[q.field] = value
-        return (resolve_params(params, plant) if plant else params,
-                lab.replace(**rig) if rig else lab)
+        lab = lab.replace(**rig) if rig else lab
+        if self.rig is not None:
+            if not isinstance(lab, RigConfig):
+                raise ValueError(
+                    f"domain randomisation has rig ranges but the nominal lab is a "
+                    f"{type(lab).__name__}; pass fidelity 'rig' (a pam_gym.RigConfig) or "
+                    "rig=None"
+                )
+            lab = self.rig.sample(rng, lab)
+        return (resolve_params(params, plant) if plant else params), lab
 
     def check(self, params: PAMParams) -> None:
         """Fail now if some plant or rig inside the ranges is not physical.
@@ -229,9 +372,14 @@ class DomainRandomization:
                     f"domain randomisation reaches an impossible plant at {described}: "
                     f"{err}. Narrow that range."
                 ) from None
+        if self.rig is not None:
+            self.rig.check()
 
 
-_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(DomainRandomization))
+#: The plant and sensor fields, in draw order (the rig's ranges come after, in ``rig``).
+_FIELDS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(DomainRandomization) if f.name != "rig"
+)
 
 
 def _check_range(name: str, value: Range | Relative | Sequence[float]) -> Range | Relative:
@@ -261,26 +409,35 @@ def _check_range(name: str, value: Range | Relative | Sequence[float]) -> Range 
 
 
 def resolve_randomization(
-    randomize: bool | DomainRandomization, params: PAMParams
+    randomize: bool | DomainRandomization, params: PAMParams, lab: LabConfig | None = None
 ) -> DomainRandomization | None:
     """``False`` -> None, ``True`` -> the default ranges, or a ``DomainRandomization``.
 
-    The result is checked against ``params`` (:meth:`DomainRandomization.check`).
+    ``True`` at fidelity ``rig`` (``lab`` a :class:`RigConfig` with some element on) adds
+    the rig's default ranges (:class:`RigRandomization`). The result is checked against
+    ``params`` (:meth:`DomainRandomization.check`).
 
     :param randomize: what the user passed to the env.
-    :param params: the env's nominal plant.
-    :raises ValueError: any other value, or ranges that reach an impossible plant.
+    :param params: the env's nominal plant. :param lab: the env's nominal lab (None: lab).
+    :raises ValueError: any other value, ranges that reach an impossible plant or rig,
+        or rig ranges without a RigConfig.
     """
     if randomize is False or randomize is None:
         return None
+    rig_on = isinstance(lab, RigConfig) and lab.any_on
     if randomize is True:
-        dr = DomainRandomization()
+        dr = DomainRandomization(rig=RigRandomization() if rig_on else None)
     elif isinstance(randomize, DomainRandomization):
         dr = randomize
     else:
         raise ValueError(
             f"randomize = {randomize!r} must be False, True (the documented default ranges) "
             "or a pam_gym.randomization.DomainRandomization"
+        )
+    if dr.rig is not None and not isinstance(lab, RigConfig):
+        raise ValueError(
+            "randomize has rig ranges (rig=RigRandomization(...)) but the fidelity is not "
+            "a rig; pass fidelity='rig' or a pam_gym.RigConfig, or rig=None"
         )
     dr.check(params)
     return dr

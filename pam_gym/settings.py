@@ -25,6 +25,7 @@ from pam_gym.observation import DEFAULT_REWARD_WEIGHTS
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.randomization import DomainRandomization, resolve_randomization
 from pam_gym.references import Reference, make_reference
+from pam_gym.rig import RigConfig, rig_substeps
 
 __all__ = [
     "MAX_CONTROL_HZ",
@@ -85,6 +86,10 @@ def resolve_settings(
             "runs at 1000.0"
         )
     substeps_for(1.0 / hz, plant.as_array())  # refuses a plant no sub-step count can hold
+    if isinstance(lab, RigConfig):
+        lab.check_plant(plant.u_max)
+        if lab.any_on:
+            rig_substeps(1.0 / hz, plant.as_array())  # refuses one its delay ring cannot hold
     try:
         w_u, w_du = reward_weights
     except (TypeError, ValueError):
@@ -107,7 +112,7 @@ def resolve_settings(
             f"{hz:g} Hz; pass at least {1.0 / hz:g} s (default 10.0)"
         )
     return TrackSettings(plant, lab, hz, (weights[0], weights[1]), duration,
-                         resolve_randomization(randomize, plant))
+                         resolve_randomization(randomize, plant, lab))
 
 
 def resolve_reference_spec(reference: Any, control_hz: float) -> str | Reference:

@@ -44,9 +44,9 @@ def test_default_ranges_are_the_documented_ones():
             assert shown == f"{bounds[0]:g} .. {bounds[1]:g}", name
 
 
-def test_the_fields_are_the_named_quantities_in_draw_order():
+def test_the_fields_are_the_named_quantities_in_draw_order_then_the_rig():
     fields = tuple(f.name for f in dataclasses.fields(DomainRandomization))
-    assert fields == tuple(QUANTITIES)
+    assert fields == (*QUANTITIES, "rig")
 
 
 def test_samples_stay_inside_their_ranges():
