@@ -399,7 +399,7 @@ class SMCGains:
     )
     observer_q_force_n: float = gain(
         0.05, "N", doc="observer: force-bias process noise per sample, 1 sigma",
-        tune=(1e-3, 10.0),
+        tune=(1e-5, 10.0),
     )
     observer_position_std_m: float = gain(
         4.5e-6, "m", doc="observer: position reading noise, 1 sigma (lab: noise + quantum)"

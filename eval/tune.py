@@ -3,7 +3,7 @@
 ::
 
     from pam_gym.eval import tune, tune_objective
-    ts = tune_objective.training_set("lab", references=12, duration_s=6.0)
+    ts = tune_objective.training_set("lab", references=16, duration_s=6.0)
     result = tune.tune("pid", ts, trials=150, sampler_seed=0)
     result.gains, result.best.objective_mm
 

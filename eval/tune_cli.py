@@ -82,8 +82,8 @@ def _parser() -> ArgumentParser:
                    "(the same plants in every trial) instead of the nominal plant")
     p.add_argument("--plants", type=int_at_least(1, MAX_REFERENCES), metavar="M",
                    help="plants with --randomize (default 4)")
-    p.add_argument("--references", type=int_at_least(1, MAX_REFERENCES), default=12,
-                   metavar="N", help="random training references (default 12: 3 of each kind)")
+    p.add_argument("--references", type=int_at_least(1, MAX_REFERENCES), default=16,
+                   metavar="N", help="random training references (default 16: 4 of each kind)")
     p.add_argument("--duration", type=positive_float, default=6.0, metavar="S",
                    help="length of each reference, s, >= 1 (default 6)")
     p.add_argument("--data-seed", type=seed, default=0, metavar="D",

@@ -198,7 +198,7 @@ class TrainingSet:
 
 
 def training_set(fidelity: str = "lab", params: str = "reconstructed",
-                 randomize: bool = False, references: int = 12, duration_s: float = 6.0,
+                 randomize: bool = False, references: int = 16, duration_s: float = 6.0,
                  plants: int | None = None, data_seed: int = 0) -> TrainingSet:
     """Draw the training set (module docs): ``references x plants`` rigs.
 
