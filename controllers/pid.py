@@ -101,7 +101,7 @@ class PIDGains:
 
     kp: float = gain(2400.0, "V/m", doc="proportional gain (2400 V/m = 2.4 V/mm)",
                      tune=(100.0, 3e4))
-    ki: float = gain(4.0e4, "V/(m s)", "nonnegative", doc="integral gain", tune=(100.0, 1e6))
+    ki: float = gain(4.0e4, "V/(m s)", "nonnegative", doc="integral gain", tune=(1.0, 1e6))
     kd: float = gain(44.0, "V/(m/s)", "nonnegative", doc="derivative gain", tune=(1.0, 1000.0))
     kv: float = gain(17.0, "V/(m/s)", "nonnegative", doc="velocity feedforward gain",
                      tune=(1.0, 100.0))

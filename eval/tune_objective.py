@@ -6,7 +6,8 @@ The same objective for every controller, in mm (docs/tuning.md, "The objective")
 training family (:func:`pam_gym.references.random_reference`, ``duration_s`` each) times
 ``plants`` plants: the nominal plant of ``params`` in the ``fidelity`` rig, or with
 ``randomize`` that many plants and rigs drawn from the documented default ranges
-(:class:`pam_gym.randomization.DomainRandomization`). Every draw is fixed by
+(:class:`pam_gym.randomization.DomainRandomization`, with the rig tier's own ranges at
+fidelity ``rig``, as ``PAM-Track-v0`` draws them with ``randomize=True``). Every draw is fixed by
 ``data_seed`` alone, so every trial of a study, and every controller tuned with the same
 settings, sees the same references, plants and sensor noise:
 
@@ -231,7 +232,7 @@ def training_set(fidelity: str = "lab", params: str = "reconstructed",
     if not randomize and plants != 1:
         raise ValueError(f"plants = {plants} needs randomize=True (without it every rig is "
                          "the nominal plant)")
-    dr = resolve_randomization(bool(randomize), nominal)
+    dr = resolve_randomization(bool(randomize), nominal, lab)
     rigs: list[tuple[PAMParams, LabConfig]] = []
     for j in range(int(plants)):
         if dr is None:
