@@ -13,16 +13,27 @@ packed into batches of at most ``batch_size`` rigs (:data:`DEFAULT_BATCH_SIZE`).
 is ONE :class:`pam_gym.vector_env.PAMTrackVectorEnv` (env i: rig i's plant, lab,
 reference and ``reset`` seed) and, per controller in it, one instance reset with
 ``reset_batch`` for its rigs (a "lane": a job's rigs with one ``u_max``, since a
-controller is reset for one valve range). Each control step calls ``act_batch`` once
-per lane on its rows of the observation, then ``step`` once for the whole batch, and
-records ``info`` and the measured contraction of every rig. A rig's episode ends at its
-own truncation (rigs of different experiments may share a batch; an env that ended is
-reset by the vector env and its later samples are ignored). Env i seeded ``s`` is a
-scalar env seeded ``s`` (the vector env's contract) and row i of ``act_batch`` is what
-the rig gets alone (the batch protocol's), so the traces are the scalar ones. The
-traces of one batch share one block of memory: each trace's arrays are contiguous views
-of it. ``run_jobs(..., batched=False)`` runs every rig through ``run_episode`` instead,
-the path the batches reproduce.
+controller is reset for one valve range; its rigs longest first). Env i seeded ``s``
+is a scalar env seeded ``s`` (the vector env's contract) and row i of ``act_batch`` is
+what the rig gets alone (the batch protocol's), so the traces are the scalar ones. A
+rig's episode ends at its own truncation (rigs of different experiments may share a
+batch). The traces of one batch share one block of memory: each trace's arrays are
+contiguous views of it. A batch runs in one of two loops:
+
+- **compiled**, for controllers whose law is a numba kernel they offer through
+  ``compiled_step()`` (:func:`pam_gym.eval.rollout.has_compiled_step`: ``pismc``,
+  ``pismc_unsquared``, ``smc``, ``pid``): each lane runs to the end of its rigs'
+  episodes in :class:`pam_gym.eval.rollout.LaneRollout`, the controller kernel, the
+  plant kernel and the recording in one compiled loop that returns to Python every few
+  thousand steps (progress, Ctrl-C) and to refill noise blocks; a rig that ended is no
+  longer stepped. The lanes run on :func:`lane_threads` threads.
+- **Python**, for any other batched controller (the RL policies, yours): each control
+  step calls ``act_batch`` once per lane on its rows of the observation, then ``step``
+  once for the whole batch, and records ``info`` and the measured contraction of every
+  rig (an env that ended is reset by the vector env and its later samples are ignored).
+
+Lanes of the two kinds never share a batch. ``run_jobs(..., batched=False)`` runs every
+rig through ``run_episode`` instead, the path the batches reproduce.
 
 Failures, per rig, as :func:`~pam_gym.eval.runner.run_episode` reports them:
 
@@ -30,12 +41,14 @@ Failures, per rig, as :func:`~pam_gym.eval.runner.run_episode` reports them:
   :class:`~pam_gym.eval.runner.EpisodeTerminatedError` the scalar loop raises, and the
   other rigs go on;
 - a rig's command is not finite (:class:`pam_gym.controllers.base.NonFiniteCommandError`
-  names the rigs; a non-finite action from a controller that does not say so, too):
-  those rigs leave the batch, the others go on;
-- any other exception while making, resetting or calling a lane's controller: that
-  lane's unfinished rigs leave the batch (other lanes go on); any exception from the
-  vector env (a :class:`pam_gym.errors.SimulationError`, or building it): every
-  unfinished rig of the batch leaves it.
+  names the rigs; a non-finite action from a controller that does not say so, too; in
+  the compiled loop a NaN action): those rigs leave the batch, the others go on;
+- any other exception while making, resetting or calling a lane's controller (in the
+  compiled loop: ``compiled_step()`` or its kernel): that lane's unfinished rigs leave
+  the batch (other lanes go on); any exception from the vector env (a
+  :class:`pam_gym.errors.SimulationError`, or building it): every unfinished rig of the
+  batch leaves it. In the compiled loop the plant kernel flags a non-finite integration
+  per rig, and only that rig leaves (the others' state is untouched).
 
 A rig that left its batch is run again alone through ``run_episode`` once the batch is
 done (the scalar path decides its outcome and message, exactly). This costs the scalar
@@ -46,7 +59,9 @@ path's time for those rigs only; none of the 3015 cases of the robustness study 
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -72,7 +87,7 @@ from pam_gym.params import PAMParams
 from pam_gym.references import Reference, make_reference
 
 __all__ = ["DEFAULT_BATCH_SIZE", "Interrupted", "Job", "Outcome", "Rig", "check_batch_size",
-           "run_jobs"]
+           "lane_threads", "run_jobs"]
 
 DEFAULT_BATCH_SIZE = 256
 """Rigs per vector env by default. A step's fixed Python cost (the vector env's
@@ -448,30 +463,75 @@ def _python_loop(venv: Any, lanes: list[_Lane], obs: np.ndarray, lengths: np.nda
 def _compiled_loop(venv: Any, lanes: list[_Lane], obs: np.ndarray, lengths: np.ndarray,
                    rec: _Recorder, state: _Batch, results: list[list[Outcome | None]],
                    rigs: list[Rig], hz: float) -> None:
-    """The batch's lanes one after the other, each through the compiled loop
-    (:class:`pam_gym.eval.rollout.LaneRollout`) to the end of its rigs' episodes."""
+    """The batch's lanes, each through the compiled loop
+    (:class:`pam_gym.eval.rollout.LaneRollout`) to the end of its rigs' episodes, on
+    :func:`lane_threads` threads (each takes the next lane when it is done with one)."""
+    todo = [lane for lane in lanes if lane.alive]
+    lock = threading.Lock()
+    stop = threading.Event()
+
+    def run(lane: _Lane) -> None:
+        _run_lane(lane, venv, obs, lengths, rec, state, results, rigs, hz, lock, stop)
+
+    threads = lane_threads(len(todo))
+    if threads <= 1:
+        for lane in todo:
+            run(lane)
+        return
+    pool = ThreadPoolExecutor(threads, thread_name_prefix="pam-eval-lane")
+    try:
+        for future in [pool.submit(run, lane) for lane in todo]:
+            future.result()
+    except BaseException:
+        stop.set()  # Ctrl-C or a bug: the other threads stop after their chunk
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def lane_threads(n_lanes: int) -> int:
+    """Threads for the ``n_lanes`` lanes of a compiled batch: one per lane, at most one
+    per core this process may use and numba's thread count (``numba.get_num_threads``;
+    set ``NUMBA_NUM_THREADS=1`` for one).
+
+    The lanes are independent (their own envs, controller and trace rows), so which
+    thread runs a lane changes no number. Unlike the vector env's parallel step
+    (:mod:`pam_gym.threads`), no thread waits for another at every step: a thread that
+    shares its core with a busy process slows its own lane only.
+    """
+    import numba
+
+    from pam_gym.threads import allowed_cores
+
+    return max(1, min(n_lanes, len(allowed_cores()), numba.get_num_threads()))
+
+
+def _run_lane(lane: _Lane, venv: Any, obs: np.ndarray, lengths: np.ndarray, rec: _Recorder,
+              state: _Batch, results: list[list[Outcome | None]], rigs: list[Rig],
+              hz: float, lock: threading.Lock, stop: threading.Event) -> None:
+    """One lane through the compiled loop, chunk by chunk; its outcomes and progress go
+    into the batch's bookkeeping under ``lock``; returns early once ``stop`` is set."""
     dt_s = 1.0 / hz
-    for lane in lanes:
-        if not lane.alive:
-            continue
-        envs = np.arange(lane.start, lane.stop)
-        try:
-            run = rollout.LaneRollout(lane.ctrl.compiled_step(), venv, lane.start, lane.stop,
-                                      obs[lane.rows], lengths[lane.rows],
-                                      rec.block[lane.rows])
-        except Exception:  # noqa: BLE001  (its rigs report it through run_episode)
+    envs = np.arange(lane.start, lane.stop)
+    try:
+        run = rollout.LaneRollout(lane.ctrl.compiled_step(), venv, lane.start, lane.stop,
+                                  obs[lane.rows], lengths[lane.rows], rec.block[lane.rows])
+    except Exception:  # noqa: BLE001  (its rigs report it through run_episode)
+        with lock:
             state.leave(envs)
-            continue
-        lane.ctrl._stepped = True  # its ``last`` internals are those of the last step
-        failed = False
-        try:
-            while run.running:
-                before = run.k
-                run.advance()
+        return
+    lane.ctrl._stepped = True  # its ``last`` internals are those of the last step
+    failed = False
+    try:
+        while run.running and not stop.is_set():
+            before = run.k
+            run.advance()
+            with lock:
                 _settle(run, lane, state, results, rigs, rec, hz)
                 state.credit_envs(envs, (run.k - before) * dt_s)
-        except Exception:  # noqa: BLE001  (the controller's kernel raised: _settle, leave)
-            failed = True
+    except Exception:  # noqa: BLE001  (the controller's kernel raised: its rigs leave)
+        failed = True
+    with lock:
         _settle(run, lane, state, results, rigs, rec, hz)
         if failed:
             state.leave(envs)

@@ -209,36 +209,47 @@ def valve_reversals_per_s(
 @njit(cache=True)
 def _fill_mass_kg(spool_v, pressure_pa, dt_s, p):
     total = 0.0
-    prev = 0.0
+    prev_s = 0.0
+    prev_f = 0.0
     for i in range(spool_v.shape[0]):
-        flow = mass_flow(spool_v[i], pressure_pa[i], p) if spool_v[i] > 0.0 else 0.0
+        s = spool_v[i]
+        f = mass_flow(s, pressure_pa[i], p) if s > 0.0 else 0.0
         if i > 0:
-            total += 0.5 * (prev + flow)
-        prev = flow
+            if prev_s >= 0.0 and s >= 0.0:
+                total += 0.5 * (prev_f + f)  # open (or closed) all period: trapezoid
+            elif prev_s > 0.0:
+                total += 0.5 * prev_f * prev_s / (prev_s - s)  # closes at the zero crossing
+            elif s > 0.0:
+                total += 0.5 * f * s / (s - prev_s)  # opens at the zero crossing
+        prev_s = s
+        prev_f = f
     return total * dt_s
 
 
 def air_used_g(
     spool_voltage_v: ArrayLike, pressure_pa: ArrayLike, dt_s: float, params: PAMParams
 ) -> float:
-    """Air drawn from the supply, g: trapezoid-rule integral of the filling mass flow
-    through the valve's actual spool opening.
+    """Air drawn from the supply, g: the filling mass flow through the valve's actual
+    spool opening, integrated over the run.
 
-    .. math:: m = 10^3 \\sum_{k=1}^{n} \\frac{\\Delta t}{2}
-              \\big(\\dot m^+_{k-1} + \\dot m^+_k\\big), \\qquad
-              \\dot m^+_k = \\dot m(s_k, P_k) \\text{ if } s_k > 0 \\text{, else } 0
+    The spool opening ``s_k`` and the chamber pressure ``P_k`` are sampled at t_k = k dt
+    (a :class:`~pam_gym.eval.runner.Trace`'s ``spool_voltage`` and ``pressure``); the
+    flow is :func:`pam_gym.valve.mass_flow` (eqs 7-13, fill branch: Pu = Ps, Pd = P_k),
+    counted where the spool opens to the supply (s > 0; venting, s <= 0, draws nothing
+    from it). Between two samples the spool is taken as the straight line from
+    ``s_{k-1}`` to ``s_k``: a period with both ends open is the trapezoid
+    ``dt (mdot_{k-1} + mdot_k) / 2``; a period in which the line crosses zero counts
+    only its open part, ``dt mdot_open s_open / (2 (|s_{k-1}| + |s_k|))`` with the
+    open end's flow ``mdot_open`` and opening ``s_open``, times 10^3 (kg -> g).
 
-    with :func:`pam_gym.valve.mass_flow` (eqs 7-13; fill branch, Pu = Ps, Pd = P_k),
-    ``s_k`` the spool opening and ``P_k`` the chamber pressure sampled at t_k = k dt
-    (a :class:`~pam_gym.eval.runner.Trace`'s ``spool_voltage`` and ``pressure``). The
-    spool, not the command: the lab valve's spool follows the command with a
-    first-order lag (109 Hz), so a command that reverses every period or two opens
-    the valve only part of the way, and integrating the command would count air the
-    valve never passed (1.8x for the PISMC on ``sine_0.5hz``: docs/evaluation.md).
-    Venting (s <= 0) draws nothing from the supply. The spool and the pressure are
-    continuous in time, so the trapezoid rule between samples is second order; for a
-    valve without lag the spool is the command held over each period and the rule
-    averages the two periods either side of each sample.
+    The spool, not the command: the lab valve's spool follows the command with a
+    first-order lag (109 Hz, time constant 1.46 ms), so a command that reverses every
+    period or two opens the valve only part of the way, and integrating the command
+    counted air the valve never passed (PISMC, ``sine_0.5hz``, seed 0: 3.32 g from the
+    command, 1.878 g here; the exact exponential spool within each period gives 1.879
+    g: ``tests/test_metrics.py``). For a valve without lag the recorded spool is the
+    command held over the period ending at each sample, and the rule spreads each
+    command over the two periods beside its sample.
 
     :param spool_voltage_v: spool opening at t_0 .. t_n, as the command that holds it, V
     :param pressure_pa: absolute chamber pressure at t_0 .. t_n, Pa

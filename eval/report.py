@@ -246,9 +246,9 @@ _DEFINITIONS = """\
   results.csv) if it is not below at the end of the run.
 - mean abs(u): mean |command| over the run, V. Reversals: sign changes of the command per
   second, commands with |u| < 0.05 V ignored.
-- Air: supply air drawn, g: the sum over control periods of the filling mass flow
-  (pam_gym.valve.mass_flow, eqs 7-13) at the command (not the lagged spool) and the
-  chamber pressure at the start of the period, times the period; venting is not counted.
+- Air: supply air drawn, g: the filling mass flow (pam_gym.valve.mass_flow, eqs 7-13)
+  through the valve's actual (lagged) spool opening at the chamber pressure, sampled
+  every control period and integrated by the trapezoid rule; venting is not counted.
 """
 
 

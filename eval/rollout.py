@@ -152,22 +152,22 @@ def _chunk(step, args, k, k_stop, state):
     return k, _CHUNK_END
 
 
-@njit
+@njit(nogil=True)
 def _any_chunk(step, args, k, k_stop, state):
     return _chunk(step, args, k, k_stop, state)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pismc_chunk(args, k, k_stop, state):
     return _chunk(_pismc_step, args, k, k_stop, state)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pid_chunk(args, k, k_stop, state):
     return _chunk(_pid_step, args, k, k_stop, state)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _smc_chunk(args, k, k_stop, state):
     return _chunk(_smc_step, args, k, k_stop, state)
 

@@ -6,9 +6,10 @@ with the seed, resets the controller with the control period and loops ``act(obs
 (controllers see only the observation) into preallocated arrays: a :class:`Trace`.
 
 :func:`run_episodes` runs one controller on one experiment for many seeds and plants at
-once: all rigs in one native vector env, one ``act_batch`` per control step
-(:mod:`pam_gym.eval.batched`), each rig's Trace bit for bit the one :func:`run_episode`
-gives it. :mod:`pam_gym.eval.suite` and the robustness studies run through that engine.
+once: all rigs in one native vector env, stepped by one compiled loop for a controller
+with a compiled step (the built-in classical ones) or with one ``act_batch`` per control
+step (:mod:`pam_gym.eval.batched`), each rig's Trace bit for bit the one
+:func:`run_episode` gives it. :mod:`pam_gym.eval.suite` and the robustness studies run through that engine.
 
 Seed ``s`` means ``env.reset(seed=s)`` and a freshly reset controller, so the same seed
 reproduces a trace bit for bit.
@@ -278,9 +279,10 @@ def run_episodes(
     ``run_episode(controller, experiment, seeds[i], params=plants[i],
     fidelity=fidelity[i], ...)``, and its failure is the exception that call raises.
     A batched controller (:func:`pam_gym.controllers.base.is_batched`) steps up to
-    ``batch_size`` rigs per native vector env with one ``act_batch`` per control step
-    (:mod:`pam_gym.eval.batched`: how failures are isolated); any other controller runs
-    the rigs one after the other through :func:`run_episode`. ::
+    ``batch_size`` rigs per native vector env, in one compiled loop if it offers a
+    compiled step (:mod:`pam_gym.eval.rollout`), else with one ``act_batch`` per control
+    step (:mod:`pam_gym.eval.batched`: how failures are isolated); any other controller
+    runs the rigs one after the other through :func:`run_episode`. ::
 
         traces = run_episodes("pismc", "step", seeds=range(8))        # 8 noise seeds
         traces = run_episodes("smc", "poly7", seeds=[0, 0], plants=[p1, p2])

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from numba import njit
 
 from pam_gym.eval import metrics as m
 from pam_gym.eval.experiments import EXPERIMENT_IDS, EXPERIMENTS
@@ -118,10 +119,8 @@ def test_air_used_integrates_the_fill_flow_through_the_spool_only() -> None:
     # by hand: Kav u C1 Cf Ps / sqrt(T), kg/s
     choked = p.Kav * 2.5 * p.C1 * p.Cf * p.Ps / math.sqrt(p.T)
     assert m.air_used_g(s, pr, DT, p) == pytest.approx(choked * 1e3, rel=1e-9)
-    # venting (s < 0) draws no supply air; a spool open every other sample: half
+    # venting (s < 0) draws no supply air
     assert m.air_used_g(-s, pr, DT, p) == 0.0
-    half = np.where(np.arange(n + 1) % 2 == 0, 2.5, -2.5)
-    assert m.air_used_g(half, pr, DT, p) == pytest.approx(expected_g / 2)
     with pytest.raises(ValueError, match="one length"):
         m.air_used_g(s, pr[:-1], DT, p)
     with pytest.raises(ValueError, match="dt_s = 0.0 must be > 0"):
@@ -142,6 +141,52 @@ def test_air_used_is_second_order_on_a_lagged_spool() -> None:
         errors.append(abs(m.air_used_g(spool, np.full(t.size, p.Patm), dt, p) - exact_g))
     assert errors[0] < 0.01 * exact_g  # 1 kHz sampling: within 1 %
     assert errors[1] == pytest.approx(errors[0] / 4, rel=0.1)  # trapezoid: O(dt^2)
+
+
+def test_air_used_counts_only_the_open_part_of_a_period_that_crosses_zero() -> None:
+    p = preset("reconstructed")
+    f = mass_flow(1.0, p.Patm, p.as_array())  # kg/s at 1 V open
+    pr = np.full(3, p.Patm)
+    # 1 V -> -1 V -> 1 V: the straight line is open for half of each period, and its
+    # mean opening there is 0.5 V: a quarter of the 1 V flow over the two periods
+    assert m.air_used_g([1.0, -1.0, 1.0], pr, DT, p) == pytest.approx(
+        2 * DT * f / 4 * 1e3, rel=1e-12)
+    assert m.air_used_g([1.0, -3.0, 0.0], pr, DT, p) == pytest.approx(
+        DT * f / 8 * 1e3, rel=1e-12)  # open for a quarter of the first period only
+
+
+@njit(cache=True)
+def _exact_spool_air_kg(u, s, pressure, dt, decay_per_s, p, m):
+    """The fill flow integrated over the exact exponential spool of every period
+    (u_k held, s from s_{k-1} towards u_k), pressure linear in between, m-point midpoint."""
+    total = 0.0
+    for k in range(1, u.shape[0]):
+        for j in range(m):
+            frac = (j + 0.5) / m
+            sj = u[k] + (s[k - 1] - u[k]) * math.exp(-frac * dt * decay_per_s)
+            if sj > 0.0:
+                total += mass_flow(sj, pressure[k - 1] + (pressure[k] - pressure[k - 1]) * frac,
+                                   p)
+    return total * dt / m
+
+
+def test_air_used_of_a_chattering_controller_is_the_air_its_lagged_spool_passes() -> None:
+    from pam_gym.eval.runner import run_episode
+
+    p = preset("reconstructed")
+    tr = run_episode("pismc", "sine_0.5hz", 0)  # reverses the valve ~200 times a second
+    lab_decay = 2.0 * math.pi * 109.0  # 1 / tau of the lab valve, 1/s
+    exact_g = _exact_spool_air_kg(tr.voltage, tr.spool_voltage, tr.pressure, tr.dt_s,
+                                  lab_decay, p.as_array(), 200) * 1e3
+    got = m.air_used_g(tr.spool_voltage, tr.pressure, tr.dt_s, p)
+    assert got == pytest.approx(exact_g, rel=2e-3)
+    assert round(got, 3) == 1.878 and round(exact_g, 3) == 1.879  # the docstring's figures
+    # the command itself (the air the metric used to count) is 1.8x too much
+    u = tr.voltage[1:]
+    command_g = sum(mass_flow(v, pr, p.as_array()) for v, pr in zip(u, tr.pressure[:-1],
+                                                                    strict=True)
+                    if v > 0.0) * tr.dt_s * 1e3
+    assert round(command_g, 2) == 3.32 and command_g > 1.7 * exact_g
 
 
 def test_experiments_match_the_documented_windows() -> None:
