@@ -32,8 +32,9 @@ nominal models stay eqs 1-16.
 Integration (:func:`rig_substeps`): RK4 with sub-steps of at most :data:`RIG_SUBSTEP_S`
 = 0.1 ms (10 per 1 ms sample), the command held over the sample; after each sub-step the
 pressure is clamped to [Patm, Ps] and each elastoplastic force to its bound. The line's
-delay is resolved on the RK4 stage grid, half a sub-step (:func:`line_delay_stages`), by
-a ring buffer sized for the longest line allowed (:data:`LINE_LENGTH_MAX_M`).
+delay is a whole number of sub-steps (:func:`line_delay_stages`), read from a ring buffer
+of the spool opening at every RK4 stage time, sized for the longest line allowed
+(:data:`LINE_LENGTH_MAX_M`).
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ RIG_MIN_SUBSTEP_S = 5e-5
 #: Slots of the line's delay ring: the spool opening at every RK4 stage time (half a
 #: sub-step apart) over the longest delay at the shortest sub-step, plus the two stages
 #: of the sub-step being taken and one to spare.
-DELAY_RING_SLOTS = math.ceil(2.0 * MAX_LINE_DELAY_S / RIG_MIN_SUBSTEP_S) + 3
+DELAY_RING_SLOTS = 2 * math.ceil(MAX_LINE_DELAY_S / RIG_MIN_SUBSTEP_S) + 3
 
 _SWITCHES = ("hysteresis", "friction", "line", "heat", "valve_nonideal")
 
@@ -131,7 +132,7 @@ class RigConfig(LabConfig):
     :param line: the line between valve and muscle: the flow uses the spool opening
         delayed by ``L / 343 m/s`` and scaled by ``phi``; the chamber volume is
         ``V(x) + V_dead``.
-    :param line_length_m: L, m, in [0, 2] (default 0.5 m: 1.46 ms).
+    :param line_length_m: L, m, in [0, 2] (default 0.5 m: 1.46 ms, integrated as 1.5 ms).
     :param line_attenuation: phi, dimensionless, in (0, 1] (default 0.99).
     :param line_dead_volume_m3: V_dead, m^3, >= 0 (default 8 cm^3).
     :param heat: heat transfer: a gas temperature state T_g and the energy equation
@@ -332,12 +333,16 @@ def rig_substeps(period_s: float, p: np.ndarray) -> tuple[int, float]:
 
 
 def line_delay_stages(delay_s: float, h: float) -> int:
-    """The line's delay in RK4 stage steps (half a sub-step each), rounded to the nearest.
+    """The line's delay in RK4 stage steps (half a sub-step each): the nearest whole
+    number of sub-steps, times two.
 
-    The delayed spool opening is read from the ring at the stage times, so the delay is
-    resolved to ``h / 2`` (0.05 ms at 1 kHz): L = 0.5 m (1.458 ms) is 29 stage steps, 1.45 ms.
+    The delay is resolved to a sub-step (0.1 ms at 1 kHz: L = 0.5 m, 1.458 ms, is
+    15 sub-steps, 1.5 ms) and not to a stage step: the delayed opening bends where the
+    command changed, at a sample boundary plus the delay, and RK4 keeps its order only
+    if that bend falls on a sub-step boundary, never inside one (a bend at a sub-step's
+    mid-point costs 0.5 Pa against a tight reference solution, 50 times the rest).
 
     :param delay_s: the line's delay, s. :param h: the sub-step, s.
     """
-    return int(round(2.0 * delay_s / h))
+    return 2 * int(round(delay_s / h))
 

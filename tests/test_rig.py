@@ -199,8 +199,7 @@ def test_the_line_delays_the_flow_by_its_length_over_343_m_s_up_to_the_longest_l
     """Not capped: a ring too small for 2 m would wrap and let the flow start early."""
     quiet_ms, moved_ms = _first_flow_ms(length_m)
     delay_ms = length_m / 343.0 * 1e3  # 1.46, 2.92, 5.83 ms
-    # the delay is resolved to a stage step (0.05 ms at this sub-step) and the pressure is
-    # sampled every 0.1 ms
+    # the delay is resolved to a sub-step (0.1 ms) and the pressure sampled every 0.1 ms
     assert delay_ms - 0.15 <= quiet_ms <= delay_ms + 0.1
     assert delay_ms - 0.05 <= moved_ms <= delay_ms + 0.25
 
