@@ -577,7 +577,9 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     import torch
     from stable_baselines3 import PPO, SAC, TD3
 
-    torch.set_num_threads(1)
+    from pam_gym.baselines.vec_env import pin_torch_threads
+
+    pin_torch_threads(1)  # before the envs: numba's pool would raise it (its docstring)
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
     env = make_train_env(cfg, seed, vec_env)
     kwargs = algo_arguments(cfg, int(np.prod(env.action_space.shape)))

@@ -57,7 +57,7 @@ from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batc
 from pam_gym.observation import OBS_SIZE
 from pam_gym.vector_env import PAMTrackVectorEnv
 
-__all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env"]
+__all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env", "pin_torch_threads"]
 
 #: ``get_attr`` names that differ per env: the scalar env's attribute -> the native
 #: env's list of them.
@@ -280,6 +280,26 @@ class NativeVecEnv(VecEnv):
                           stacklevel=2)
             return [None for _ in range(self.num_envs)]
         return list(self.vector_env.render())
+
+
+def pin_torch_threads(n: int = 1) -> None:
+    """Run torch on ``n`` threads, and keep it there once the native env runs in parallel.
+
+    numba's OpenMP thread pool, started by the native env's first parallel step (or any
+    numba thread call), sets GNU OpenMP's thread count, which torch shares: a
+    ``torch.set_num_threads(1)`` made before it becomes ``NUMBA_NUM_THREADS`` (with
+    numba 0.68's ``omp`` layer, 1 -> 2 on this project's 2-core machine; a test holds
+    this), and torch's extra thread then competes with the env's for the cores.
+    Starting the pool first (``numba.get_num_threads()``) and setting torch's count
+    after keeps it.
+
+    :param n: torch's intra-op threads, >= 1.
+    """
+    import numba
+    import torch
+
+    numba.get_num_threads()  # starts the pool (and its OpenMP setting) now, not later
+    torch.set_num_threads(n)
 
 
 def make_native_vec_env(n_envs: int, seed: int | None = None,

@@ -382,3 +382,33 @@ def test_ctrl_c_in_a_seeds_run_keeps_the_finished_seeds_and_checkpoints_the_stop
     stopped = json.loads((out / "seed_1" / "model_card.json").read_text())
     assert stopped["status"] == "interrupted" and stopped["checkpoint"] in err
     assert not (out / "seed_2").exists()
+
+
+# torch's thread count set (and read) before numba's pool starts: the order in which a
+# plain torch.set_num_threads(1) is lost once the env steps in parallel.
+_THREADS_PROBE = """
+import torch
+torch.set_num_threads(1)
+torch.get_num_threads()
+import numpy as np
+from pam_gym.baselines.vec_env import NativeVecEnv, pin_torch_threads
+{setup}
+env = NativeVecEnv(8, num_threads=2)  # a parallel step: numba's pool starts here at latest
+env.reset()
+env.step(np.zeros((8, 1), np.float32))
+print(torch.get_num_threads())
+"""
+
+
+@pytest.mark.parametrize("setup, threads", [("pass", "2"), ("pin_torch_threads(1)", "1")])
+def test_pin_torch_threads_keeps_torch_on_one_thread_once_numba_runs_in_parallel(setup,
+                                                                                 threads):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_NUM_THREADS": "2"}
+    proc = subprocess.run([sys.executable, "-c", _THREADS_PROBE.format(setup=setup)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    assert proc.stdout.split()[-1] == threads
