@@ -49,13 +49,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from pam_gym.episode import draw_episode
-from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batch
-from pam_gym.observation import OBS_SIZE
-from pam_gym.vector_env import PAMTrackVectorEnv
+from pam_gym.extras import require_extra
+
+require_extra("rl", "pam_gym.baselines.vec_env")  # one line naming the install, not a traceback
+
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor  # noqa: E402
+from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
+    VecEnvIndices,
+    VecEnvStepReturn,
+)
+
+from pam_gym.episode import draw_episode  # noqa: E402
+from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batch  # noqa: E402
+from pam_gym.observation import OBS_SIZE  # noqa: E402
+from pam_gym.vector_env import PAMTrackVectorEnv  # noqa: E402
 
 __all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env", "pin_torch_threads"]
 

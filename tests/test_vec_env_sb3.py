@@ -412,3 +412,27 @@ def test_pin_torch_threads_keeps_torch_on_one_thread_once_numba_runs_in_parallel
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-1500:]
     assert proc.stdout.split()[-1] == threads
+
+
+def test_without_the_rl_extra_the_module_and_the_throughput_command_name_the_install():
+    import subprocess
+    import sys
+
+    body = """
+import sys
+for name in ("torch", "stable_baselines3", "rl_zoo3"):
+    sys.modules[name] = None
+try:
+    import pam_gym.baselines.vec_env
+except ImportError as err:
+    print("ImportError:", err)
+from pam_gym.baselines.throughput import main
+sys.exit(main([]))
+"""
+    proc = subprocess.run([sys.executable, "-c", body], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2
+    hint = 'pip install "pam-gym[rl]"'
+    assert proc.stdout.startswith("ImportError: pam_gym.baselines.vec_env needs")
+    assert hint in proc.stdout
+    assert proc.stderr.count("\n") == 1 and hint in proc.stderr and "Traceback" not in proc.stderr
