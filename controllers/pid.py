@@ -137,3 +137,7 @@ class PID(BaseBatchController):
         """``(_pid_step, (state, constants))``: the law as one numba kernel
         (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
         return _pid_step, (self._st, self._k)
+
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        # compiled_step's call written out: act() pays no tuple per sample
+        return _pid_step(obs, self._st, self._k, out)

@@ -222,3 +222,7 @@ class PISMC(BaseBatchController):
         """``(_pismc_step, (state, constants))``: the law as one numba kernel
         (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
         return _pismc_step, (self._st, self._k)
+
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        # compiled_step's call written out: act() pays no tuple per sample
+        return _pismc_step(obs, self._st, self._k, out)

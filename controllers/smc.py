@@ -474,3 +474,8 @@ class SMC(BaseBatchController):
         (:meth:`pam_gym.controllers.base.BaseBatchController.compiled_step`)."""
         o = self._obs
         return _smc_step, (o.z, self._st, o.gain, self._p, self._k)
+
+    def _step(self, obs: np.ndarray, out: np.ndarray) -> int:
+        # compiled_step's call written out: act() pays no tuple per sample
+        o = self._obs
+        return _smc_step(obs, o.z, self._st, o.gain, self._p, self._k, out)
