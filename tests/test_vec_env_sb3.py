@@ -436,3 +436,10 @@ sys.exit(main([]))
     assert proc.stdout.startswith("ImportError: pam_gym.baselines.vec_env needs")
     assert hint in proc.stdout
     assert proc.stderr.count("\n") == 1 and hint in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_config_naming_the_native_wrapper_trains_on_the_native_env(tmp_path):
+    card = train("ppo", tmp_path / "r", timesteps=128, eval_freq=0, eval_episodes=1,
+                 checkpoint_freq=10_000,
+                 config=_tiny_ppo(tmp_path, vec_env_wrapper=NATIVE_WRAPPER))
+    assert card["vec_env"] == "native" and card["status"] == "done"
