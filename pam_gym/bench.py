@@ -20,7 +20,8 @@ noisy machine where absolute times do not. Printed, each with its target:
 - evaluation speed-up: ``pam-eval --controller pismc smc pid --seeds 3`` on
   ``--eval-experiments`` through the batched suite (:func:`pam_gym.eval.run_suite`)
   against the same episodes one after the other through
-  :func:`pam_gym.eval.runner.run_episode` (target >= 10), both after compilation.
+  :func:`pam_gym.eval.runner.run_episode` (``run_suite(batched=False)``; target >= 10),
+  both after compilation; and the batched suite with its compiled lanes on one thread.
 """
 
 from __future__ import annotations
@@ -268,16 +269,22 @@ def study_throughput(samples: int, experiment: str, rounds: int
 
 
 def eval_speedup(experiments: Sequence[str], seeds: int, rounds: int
-                 ) -> tuple[float, float, float | None]:
+                 ) -> tuple[float, float, float | None, float, int]:
     """Wall seconds of ``pam-eval --controller pismc smc pid --seeds N`` on
     ``experiments``: through the batched suite, and one episode after the other.
 
     Both are :func:`pam_gym.eval.run_suite` (what pam-eval runs): batched, and with
     ``batched=False``, every run alone through :func:`pam_gym.eval.runner.run_episode`,
-    the path before batching. Both once to compile, then ``rounds`` times alternately
-    (median). Returns (batched s, one-by-one s, cores' worth other processes used
-    meanwhile).
+    the path before batching. The batched suite is also timed with numba's thread count
+    set to 1, which keeps its compiled lanes on one thread
+    (:func:`pam_gym.eval.batched.lane_threads`). All once to compile, then ``rounds``
+    times alternately (median). Returns (batched s, one-by-one s, cores' worth other
+    processes used meanwhile, batched on one lane thread s, lane threads of the batched
+    suite).
     """
+    import numba
+
+    from pam_gym.eval.batched import lane_threads
     from pam_gym.eval.experiments import get_experiment
     from pam_gym.eval.suite import run_suite
 
@@ -289,13 +296,24 @@ def eval_speedup(experiments: Sequence[str], seeds: int, rounds: int
                   progress=False, batched=batched)
         return time.perf_counter() - start
 
+    def one_lane_thread() -> float:
+        before = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            return suite(True)
+        finally:
+            numba.set_num_threads(before)
+
     shortest = [min(exps, key=lambda e: get_experiment(e).duration_s)]
     suite(True, shortest, 1)  # compiled, imported, warm
     suite(False, shortest, 1)
     with _others_meanwhile() as others:
         times = _interleaved({"batched": lambda: suite(True),
-                              "one_by_one": lambda: suite(False)}, rounds)
-    return times["batched"], times["one_by_one"], others[0]
+                              "one_by_one": lambda: suite(False),
+                              "one_lane_thread": one_lane_thread}, rounds)
+    threads = lane_threads(len(TARGET_CONTROLLERS))
+    return (times["batched"], times["one_by_one"], others[0], times["one_lane_thread"],
+            threads)
 
 
 def _positive(name: str, value: int) -> str | None:
@@ -369,12 +387,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           "(target >= 0.25)")
     print(f"  other processes used {_cores(load)} meanwhile")
 
-    batched, scalar, load = eval_speedup(args.eval_experiments, args.eval_seeds,
-                                         max(1, args.rounds // 2))
+    batched, scalar, load, one_thread, threads = eval_speedup(
+        args.eval_experiments, args.eval_seeds, max(1, args.rounds // 2))
     print(f"pam-eval speed-up --controller {' '.join(TARGET_CONTROLLERS)} --seeds "
           f"{args.eval_seeds} on {' '.join(args.eval_experiments)}: batched {batched:6.2f} s"
           f"   one by one {scalar:6.2f} s   ratio {scalar / batched:5.1f} (target >= 10)")
-    print(f"  other processes used {_cores(load)} meanwhile")
+    print(f"  batched with its lanes on {threads} thread(s); on 1 thread {one_thread:6.2f} s "
+          f"(ratio {scalar / one_thread:5.1f}); other processes used {_cores(load)} meanwhile")
     return 0
 
 

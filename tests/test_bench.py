@@ -53,6 +53,9 @@ def test_the_load_during_each_measurement_is_printed(output):
     loads = re.findall(r"other processes used (unknown|[0-9.]+ cores) meanwhile", text)
     assert len(loads) == 5  # single env, vector env, under load, study, evaluation
     assert "thread(s) chosen" in text
+    lanes = re.search(r"batched with its lanes on (\d+) thread\(s\); on 1 thread +([0-9.]+) s "
+                      r"\(ratio +([0-9.]+)\)", text)
+    assert lanes and int(lanes.group(1)) >= 1 and float(lanes.group(2)) > 0.0
 
 
 def test_the_busy_process_runs_during_the_block_and_is_gone_after():
