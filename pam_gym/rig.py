@@ -340,7 +340,7 @@ def line_delay_stages(delay_s: float, h: float) -> int:
     15 sub-steps, 1.5 ms) and not to a stage step: the delayed opening bends where the
     command changed, at a sample boundary plus the delay, and RK4 keeps its order only
     if that bend falls on a sub-step boundary, never inside one (a bend at a sub-step's
-    mid-point costs 0.5 Pa against a tight reference solution, 50 times the rest).
+    mid-point costs 0.5 Pa against a tight reference solution, 30 times the rest).
 
     :param delay_s: the line's delay, s. :param h: the sub-step, s.
     """

@@ -74,7 +74,10 @@ def valve_area(u: float, p: np.ndarray, q: np.ndarray) -> float:
     mag = abs(a) - q[Q_VALVE_DB]
     if mag <= 0.0:
         return 0.0
-    area = p[KAV] * p[U_MAX] * (mag / (p[U_MAX] - q[Q_VALVE_DB])) ** q[Q_VALVE_NF]
+    frac = mag / (p[U_MAX] - q[Q_VALVE_DB])
+    if q[Q_VALVE_NF] != 1.0:  # a power costs as much as the rest: only when it is one
+        frac = frac ** q[Q_VALVE_NF]
+    area = p[KAV] * p[U_MAX] * frac
     return area if a > 0.0 else -area
 
 
@@ -94,12 +97,10 @@ def rig_flows(u: float, pressure: float, t_gas: float, p: np.ndarray, q: np.ndar
             return p[KAV] * u * psi_at(p[PS], pressure, p[T], p), 0.0
         return 0.0, -p[KAV] * u * psi_at(pressure, p[PATM], t_gas, p)
     area = valve_area(u, p, q)
-    m_in = q[Q_LEAK_IN] * psi_at(p[PS], pressure, p[T], p)
-    m_out = q[Q_LEAK_OUT] * psi_at(pressure, p[PATM], t_gas, p)
-    if area > 0.0:
-        m_in += area * psi_at(p[PS], pressure, p[T], p)
-    elif area < 0.0:
-        m_out -= q[Q_VALVE_VENT] * area * psi_at(pressure, p[PATM], t_gas, p)
+    to_supply = q[Q_LEAK_IN] + max(area, 0.0)  # open areas, m^2: the spool and the leaks
+    to_exhaust = q[Q_LEAK_OUT] - q[Q_VALVE_VENT] * min(area, 0.0)
+    m_in = to_supply * psi_at(p[PS], pressure, p[T], p) if to_supply > 0.0 else 0.0
+    m_out = to_exhaust * psi_at(pressure, p[PATM], t_gas, p) if to_exhaust > 0.0 else 0.0
     return m_in, m_out
 
 

@@ -298,3 +298,45 @@ def test_a_dead_band_or_offset_beyond_the_valve_range_is_refused_when_the_env_is
         gym.make("PAM-Track-v0", fidelity=RigConfig(valve_offset_v=-3.0))
     with pytest.raises(ValueError, match="'rig'"):
         resolve_fidelity("rigg")
+
+
+# --- the elements' own figures ----------------------------------------------------------
+@pytest.mark.parametrize("x_mm, tau_s", [(3.18, 0.39), (15.88, 0.83), (28.58, 1.61)])
+def test_the_gas_relaxes_to_the_wall_with_the_documented_time_constant(x_mm, tau_s):
+    """At rest with the valve closed, dT_g/dt = -(T_g - T_w) / tau with
+    tau = P V / ((g - 1) hA T): 0.83 s mid-stroke at hA = 0.2 W/K (docs/model.md)."""
+    from pam_gym.dynamics import equilibrium_pressure
+    from pam_gym.muscle import volume
+
+    q = RigConfig().replace(valve_nonideal=False).as_array(PA)  # a closed ideal valve
+    x = x_mm * 1e-3
+    pr = equilibrium_pressure(x, PA)
+    d = rig_derivative(x, 0.0, pr, P.T + 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, PA, q)
+    measured = 0.01 / -d[3]
+    formula = pr * (volume(x, PA) + 8e-6) / ((P.gamma - 1.0) * 0.2 * P.T)
+    assert measured == pytest.approx(formula, rel=1e-4)  # 0.01 K: linear to 3e-5
+    assert measured == pytest.approx(tau_s, abs=0.005)
+
+
+def test_the_valve_area_has_its_dead_band_offset_and_full_opening():
+    from pam_gym.rig_dynamics import valve_area
+
+    q = RigConfig(valve_offset_v=0.02, valve_flow_exponent=1.3).as_array(PA)
+    assert valve_area(0.02 + 0.05, PA, q) == 0.0 and valve_area(0.02 - 0.05, PA, q) == 0.0
+    assert valve_area(0.0, PA, q) == 0.0  # 0 V is inside the dead band around the offset
+    full = valve_area(P.u_max + 0.02, PA, q)
+    assert full == pytest.approx(P.Kav * P.u_max, rel=1e-12)
+    assert valve_area(-P.u_max + 0.02, PA, q) == pytest.approx(-full, rel=1e-12)
+    half = valve_area(0.02 + 0.05 + (P.u_max - 0.05) / 2, PA, q)
+    assert half == pytest.approx(P.Kav * P.u_max * 0.5**1.3, rel=1e-12)
+
+
+def test_the_four_slip_elements_hold_beta_times_the_muscle_force_at_l0_in_all():
+    from pam_gym.muscle import force_area
+    from pam_gym.rig_dynamics import hysteresis_bound
+
+    q = RigConfig().as_array(PA)
+    pg = 82e3
+    total = 4.0 * hysteresis_bound(P.Patm + pg, PA, q)
+    assert total == pytest.approx(0.03 * pg * force_area(0.0, PA), rel=1e-12)
+    assert hysteresis_bound(P.Patm - 1.0, PA, q) == 0.0  # no breakaway force below atmosphere
