@@ -154,7 +154,10 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
       the paper's ``"sine_0.5hz"``, ``"sine_1hz"``, ``"poly7"``, ``"poly7_rest"``,
       ``"step"``, or a ``pam_gym.references.Reference``.
     - ``fidelity``: ``"lab"`` (default), ``"ideal"`` (the exact plant, exact
-      measurements, no valve lag) or a ``pam_gym.lab.LabConfig``.
+      measurements, no valve lag), ``"rig"`` (the lab plus braid hysteresis, guide
+      friction, the valve-muscle line, heat transfer, valve non-idealities and I/O
+      latency: ``pam_gym.rig``) or a ``pam_gym.lab.LabConfig`` (a ``pam_gym.RigConfig``
+      is one). ``RigConfig.off()`` is ``"lab"`` bit for bit.
     - ``params``: None (preset ``reconstructed``), a preset name, a dict of overrides
       (``{"M": 0.9}``, SI units) or a ``PAMParams``.
     - ``control_hz``: control rate, Hz, in (0, 10000] (default 1000). The action is held
@@ -162,8 +165,9 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
       (shorter for a stiffer plant: ``pam_gym.dynamics.max_stable_substep``).
     - ``randomize``: False (default), True (the default ranges of
       ``pam_gym.randomization``: payload, stiffness, supply pressure, discharge
-      coefficient, temperature, sensor noise) or a ``DomainRandomization``; drawn at
-      each reset from ``np_random``.
+      coefficient, temperature, sensor noise; at fidelity ``"rig"`` also the rig's
+      elements, ``RigRandomization``) or a ``DomainRandomization``; drawn at each reset
+      from ``np_random``.
     - ``render_mode``: None, ``"rgb_array"`` (a uint8 (400, 720, 3) frame: the muscle to
       scale coloured by pressure, and x and x_D over the last 2 s) or ``"human"`` (the
       same in a matplotlib window, redrawn at most ``render_fps`` = 50 times per

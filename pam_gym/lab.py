@@ -4,7 +4,9 @@ Fidelity ``lab`` (the default) models the paper's rig (the docs' model page,
 docs/model.md, "The lab around the plant"); ``ideal`` switches every element off and
 leaves exactly the plant with noise-free, unquantised measurements. Each element is a
 field and can be switched on its own
-(``LabConfig.lab().replace(valve_bandwidth_hz=math.inf)``).
+(``LabConfig.lab().replace(valve_bandwidth_hz=math.inf)``). Fidelity ``rig``
+(:class:`pam_gym.rig.RigConfig`, a subclass) adds the elements of a real rig that the
+paper's model lacks.
 
 Where the default figures come from:
 
