@@ -340,3 +340,14 @@ def test_the_four_slip_elements_hold_beta_times_the_muscle_force_at_l0_in_all():
     total = 4.0 * hysteresis_bound(P.Patm + pg, PA, q)
     assert total == pytest.approx(0.03 * pg * force_area(0.0, PA), rel=1e-12)
     assert hysteresis_bound(P.Patm - 1.0, PA, q) == 0.0  # no breakaway force below atmosphere
+
+
+def test_the_batched_harness_at_rig_gives_the_scalar_loops_traces_bit_for_bit():
+    from pam_gym.eval.runner import run_episode, run_episodes
+
+    for ctrl in ("pismc", "smc", "pid"):
+        traces = run_episodes(ctrl, "step", seeds=[0, 1], fidelity="rig")
+        for trace, seed in zip(traces, (0, 1), strict=True):
+            one = run_episode(ctrl, "step", seed, fidelity="rig")
+            for name in ("t", "x", "x_ref", "voltage", "pressure", "spool_voltage"):
+                assert np.array_equal(getattr(one, name), getattr(trace, name)), (ctrl, name)
