@@ -562,7 +562,8 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     except ValueError as err:
         raise ConfigError(str(err)) from None
     command = command or (f"{PROG} --algo {algo} --timesteps {total} --seed {seed} "
-                          f"--out {out}")
+                          f"--out {out}" + (f" --n-envs {n_envs}" if n_envs else "")
+                          + (f" --vec-env {vec_env}" if vec_env != "native" else ""))
     # The marker first: a run stopped at any point from here on can be replaced.
     (out / RUN_MARKER).write_text(json.dumps(
         {"written_by": PROG, "algorithm": algo.upper(), "env_id": ENV_ID,

@@ -102,6 +102,32 @@ def test_steps_match_dummy_vec_env_bit_for_bit_over_terminations_truncations_and
     assert np.array_equal(dummy.reset(), native.reset())  # no seed: the streams go on
     run(150)
     assert counts["terminated"] > 0 and counts["truncated"] > 0 and counts["partial"] > 0, counts
+    kept = [r.duration_s for r in native.get_attr("reference")]  # for later episodes too
+    assert kept == [r.duration_s for r in dummy.get_attr("reference")]
+    assert kept == [r.duration_s for r in refs]
+
+
+def test_episodes_longer_than_a_noise_block_match_dummy_vec_env_bit_for_bit():
+    from pam_gym.kernel import NOISE_BLOCK
+
+    kw = {"control_hz": 100.0, "random_duration_s": 6.0}  # 600 steps > NOISE_BLOCK
+    dummy, native = _dummy(3, **kw), NativeVecEnv(3, **kw)
+    for env in (dummy, native):
+        env.seed(21)
+    assert np.array_equal(dummy.reset(), native.reset())
+    rng = np.random.default_rng(1)
+    steps, ended = 0, False
+    while not ended and steps < 700:
+        a = rng.uniform(-1.0, 1.0, (3, 1)).astype(np.float32)
+        d, v = dummy.step(a), native.step(a)
+        _same_step(d, v)
+        steps += 1
+        ended = bool(v[2].any())
+    assert steps == round(6.0 * 100) > NOISE_BLOCK and v[2].all()  # refilled mid-episode
+    assert all(info["TimeLimit.truncated"] for info in v[3])
+    for _ in range(20):  # and on into the next episodes
+        a = rng.uniform(-1.0, 1.0, (3, 1)).astype(np.float32)
+        _same_step(dummy.step(a), native.step(a))
 
 
 def test_the_same_seed_gives_the_same_numbers_and_another_seed_others():
