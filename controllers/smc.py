@@ -387,7 +387,7 @@ class SMCGains:
     lam: float = gain(80.0, "1/s", doc="surface bandwidth lambda, NOT squared",
                       tune=(5.0, 500.0))
     k_switch: float = gain(200.0, "m/s^3", "nonnegative", doc="switching gain K",
-                           tune=(1.0, 5000.0))
+                           tune=(1.0, 5e4))
     phi: float = gain(0.2, "m/s^2", doc="boundary layer of sat(s/phi)", tune=(1e-3, 20.0))
     observer_q_velocity_m_s: float = gain(
         1e-4, "m/s", doc="observer: velocity process noise per sample, 1 sigma",
