@@ -24,11 +24,13 @@ log ratio, and J is their mean (dimensionless; 0 = every target met):
 
 A candidate whose plant is refused or on which PISMC fails scores :data:`FAILED_J`.
 
-**Search.** Optuna's TPE sampler (seeded; the shipped parameters are the first trial)
-over :data:`SPACE`, the ranges in which each quantity is plausible (their reasons are
-in :data:`SPACE`); ``--storage sqlite:///FILE`` keeps the study so that an interrupted
-run continues where it stopped. The default budget is :data:`DEFAULT_TRIALS` trials of
-:data:`DEFAULT_SEEDS` seeds.
+**Search.** Optuna's TPE sampler (seeded; the shipped values are the first trial) over
+the quantities of :data:`DEFAULT_FREE` (``--free`` chooses others of :data:`SPACE`), in
+the ranges in which each is plausible (their reasons are in :data:`SPACE`);
+``--storage sqlite:///FILE`` keeps the study so that an interrupted run continues where
+it stopped. The default budget is :data:`DEFAULT_TRIALS` trials of
+:data:`DEFAULT_SEEDS` seeds. Each trial's eight figures are kept with it
+(``trials.csv``).
 
 **Lab.** ``pam-calibrate --fidelity lab`` reruns the lab tier's calibration, where
 only the position noise is free (:mod:`pam_gym.eval.calibration`: a grid over 0-8 um).
@@ -56,11 +58,11 @@ import pandas as pd
 
 from pam_gym.eval.paper import PAPER_STEP, TABLE4
 
-__all__ = ["DEFAULT_SEEDS", "DEFAULT_TRIALS", "FAILED_J", "SPACE", "TARGETS", "Calibration",
-           "Quantity", "Target", "calibrate", "candidate_setup", "main", "objective",
-           "residuals"]
+__all__ = ["DEFAULT_FREE", "DEFAULT_SEEDS", "DEFAULT_TRIALS", "FAILED_J", "SPACE", "TARGETS",
+           "Calibration", "Quantity", "Target", "calibrate", "candidate_setup", "main",
+           "objective", "residuals"]
 
-DEFAULT_TRIALS = 100
+DEFAULT_TRIALS = 300
 """Trials of the default budget."""
 
 DEFAULT_SEEDS = 3
@@ -155,7 +157,7 @@ SPACE: tuple[Quantity, ...] = (
     Quantity("k", "N/mm", 5.0, 15.0, False, 1e3, "params", "k",
              "the DMSP-20 force-map fit gives 9.5; above about 15 the muscle cannot hold "
              "the top of the paper's stroke at supply pressure"),
-    Quantity("mu", "mm s", 0.3, 5.0, True, 1e-3, "params", "mu",
+    Quantity("mu", "mm s", 0.05, 5.0, True, 1e-3, "params", "mu",
              "shipped 1.51 (a tenth of the printed 15.1, which cannot slew 40 mm/s)"),
     Quantity("Cf", "1", 0.3, 0.8, False, 1.0, "params", "Cf",
              "sharp-edged orifices 0.6-0.8; the printed 0.28-0.29 vents too slowly"),
@@ -164,7 +166,12 @@ SPACE: tuple[Quantity, ...] = (
     Quantity("position_noise", "um", 0.0, 8.0, False, 1e-6, "noise", "position_noise_m",
              "the lab tier's calibration gives 3.5; the quantum alone is 9.69 um"),
 )
-"""What is calibrated, and in which ranges."""
+"""What can be calibrated, and in which ranges."""
+
+DEFAULT_FREE: tuple[str, ...] = ("c", "k", "mu", "Cf")
+"""What ``pam-calibrate`` searches by default: the plant's chosen mechanics and valve.
+PISMC's G and the position noise keep the values the lab tier's calibration gave them,
+so that PISMC and the sensors are the same on both tiers (``--free`` frees them)."""
 
 
 def candidate_setup(values: Mapping[str, float], fidelity: Any, params: Any
@@ -301,8 +308,8 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
     :param storage: an Optuna storage URL (``sqlite:///calibration.db``) or None (memory)
     :param study_name: the study's name in ``storage``
     :param on_trial: called after each trial with (trial number, J)
-    :param free: the quantities searched (names of :data:`SPACE`; None: all); the others
-        keep their shipped values
+    :param free: the quantities searched (names of :data:`SPACE`; None:
+        :data:`DEFAULT_FREE`); the others keep their shipped values
     :raises ValueError: trials or seeds below 1, or an unknown or repeated quantity
     """
     from pam_gym.extras import require_extra
@@ -313,7 +320,7 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} = {value!r} must be an integer >= 1")
     names = [q.name for q in SPACE]
-    free = names if free is None else list(free)
+    free = list(DEFAULT_FREE if free is None else free)
     if not free or len(set(free)) != len(free) or set(free) - set(names):
         raise ValueError(f"free = {free!r} must name each searched quantity once, out of "
                          f"{names}")
@@ -331,7 +338,10 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
                                                    log=q.log and q.low > 0)
                        for q in SPACE if q.name in free})
         try:
-            j = objective(measure(values, fidelity, params, seeds))
+            measured = measure(values, fidelity, params, seeds)
+            for label, value in measured.items():
+                trial.set_user_attr(label, value)
+            j = objective(measured)
         except (RuntimeError, ValueError) as err:
             trial.set_user_attr("error", str(err))
             j = FAILED_J
@@ -346,7 +356,8 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
     best.update({k: float(v) for k, v in study.best_params.items()})
     m_best = measure(best, fidelity, params, seeds)
     m_shipped = measure(shipped, fidelity, params, seeds)
-    table = study.trials_dataframe(attrs=("number", "value", "params", "state"))
+    table = study.trials_dataframe(attrs=("number", "value", "params", "user_attrs",
+                                          "state"))
     return Calibration(best=best, best_j=objective(m_best), shipped=shipped,
                        shipped_j=objective(m_shipped),
                        residuals=residuals(m_shipped, m_best), trials=table)
@@ -400,9 +411,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--study-name", default="pam-calibrate",
                         help="the study's name in --storage (default pam-calibrate)")
     parser.add_argument("--free", default=None,
-                        help="comma-separated quantities to search (default all: "
-                             + ",".join(q.name for q in SPACE) + "); the others keep "
-                             "their shipped values")
+                        help="comma-separated quantities to search, of "
+                             + ",".join(q.name for q in SPACE) + " (default "
+                             + ",".join(DEFAULT_FREE) + "); the others keep their "
+                             "shipped values")
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for calibration.json, residuals.csv/.md, trials.csv")
     args = parser.parse_args(argv)
@@ -427,7 +439,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pam_gym.eval.folder_owner import own_folder
 
     meta = {"fidelity": args.fidelity, "params": args.params, "trials": args.trials,
-            "free": free or names,
+            "free": free or list(DEFAULT_FREE),
             "seeds": args.seeds, "sampler_seed": args.sampler_seed,
             "command": shlex.join(["pam-calibrate", *(sys.argv[1:] if argv is None
                                                       else argv)])}

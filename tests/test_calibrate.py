@@ -60,8 +60,9 @@ def test_a_candidate_sets_the_plant_the_noise_and_pismcs_g_in_si_units() -> None
 def small_study(tmp_path_factory):
     db = tmp_path_factory.mktemp("cal") / "cal.db"
     storage = f"sqlite:///{db}"
-    first = cal.calibrate("lab", trials=2, seeds=1, storage=storage)
-    resumed = cal.calibrate("lab", trials=3, seeds=1, storage=storage)
+    free = [q.name for q in cal.SPACE]
+    first = cal.calibrate("lab", trials=2, seeds=1, storage=storage, free=free)
+    resumed = cal.calibrate("lab", trials=3, seeds=1, storage=storage, free=free)
     return first, resumed
 
 
@@ -73,6 +74,13 @@ def test_the_first_trial_is_the_shipped_plant_and_a_study_resumes(small_study) -
     assert row0["value"] == pytest.approx(first.shipped_j)
     assert resumed.best_j <= first.best_j <= first.shipped_j
     assert list(resumed.residuals["target"]) == [t.label for t in cal.TARGETS]
+    # every trial keeps its eight figures
+    assert resumed.trials["user_attrs_step overshoot_mm"].iloc[0] == pytest.approx(
+        resumed.residuals.set_index("target").loc["step overshoot_mm", "shipped"])
+
+
+def test_by_default_only_the_plants_mechanics_and_valve_are_searched() -> None:
+    assert cal.DEFAULT_FREE == ("c", "k", "mu", "Cf")
 
 
 def test_the_command_writes_its_files_and_refuses_another_kinds_folder(tmp_path, capsys
@@ -83,6 +91,7 @@ def test_the_command_writes_its_files_and_refuses_another_kinds_folder(tmp_path,
     assert code == 0
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["trials"] == 1 and set(doc["calibrated"]) == {q.name for q in cal.SPACE}
+    assert doc["free"] == list(cal.DEFAULT_FREE)
     assert doc["command"].startswith("pam-calibrate --fidelity ideal")
     for name in ("residuals.csv", "residuals.md", "trials.csv"):
         assert (out / name).is_file()
