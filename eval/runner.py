@@ -9,7 +9,8 @@ with the seed, resets the controller with the control period and loops ``act(obs
 once: all rigs in one native vector env, stepped by one compiled loop for a controller
 with a compiled step (the built-in classical ones) or with one ``act_batch`` per control
 step (:mod:`pam_gym.eval.batched`), each rig's Trace bit for bit the one
-:func:`run_episode` gives it. :mod:`pam_gym.eval.suite` and the robustness studies run through that engine.
+:func:`run_episode` gives it. :mod:`pam_gym.eval.suite` and the robustness studies run
+through that engine.
 
 Seed ``s`` means ``env.reset(seed=s)`` and a freshly reset controller, so the same seed
 reproduces a trace bit for bit.

@@ -518,12 +518,16 @@ def test_a_pam_train_folder_is_refused_and_left_untouched(tmp_path, kind, marker
 
 
 # --- kills: the study resumes to the same numbers -----------------------------------------
-_STUDY = """
+# Long enough that the study is still running when it is killed after its first batch
+# (the compiled loop runs a batch of 61 of these cases in about half a second).
+_KILL_N = 120
+_KILL_EXPERIMENT = "poly7_rest"
+_STUDY = f"""
 import sys
 from pam_gym.eval.robustness import run_study
 from pam_gym.eval.studies import monte_carlo
-run_study(monte_carlo(["pid"], 6, experiments=["step"], fidelity="ideal"), sys.argv[1],
-          workers=int(sys.argv[2]))
+run_study(monte_carlo(["pid"], {_KILL_N}, experiments=["{_KILL_EXPERIMENT}"],
+                      fidelity="ideal"), sys.argv[1], workers=int(sys.argv[2]))
 print("finished", flush=True)
 """
 
@@ -541,7 +545,8 @@ def test_a_study_killed_while_it_runs_resumes_to_the_same_numbers(tmp_path, sig,
                 break
             time.sleep(0.02)
         with pytest.raises(FolderBusyError, match=f"pid {proc.pid} "):
-            rb.run_study(_small(n=6), tmp_path, workers=1)  # the running one owns it
+            rb.run_study(_small(n=_KILL_N, experiments=[_KILL_EXPERIMENT]), tmp_path,
+                         workers=1)  # the running one owns it
         proc.send_signal(sig)
         assert proc.wait(30) == -sig
     finally:
@@ -549,10 +554,11 @@ def test_a_study_killed_while_it_runs_resumes_to_the_same_numbers(tmp_path, sig,
             proc.kill()
             proc.wait()
     n_before = cases.read_bytes().count(b"\n")
-    assert 1 <= n_before < 7, n_before
-    resumed = rb.run_study(_small(n=6), tmp_path, workers=1)
+    assert 1 <= n_before < _KILL_N + 1, n_before
+    study = _small(n=_KILL_N, experiments=[_KILL_EXPERIMENT])
+    resumed = rb.run_study(study, tmp_path, workers=1)
     assert resumed.n_reused == n_before and resumed.complete
-    whole = rb.run_study(_small(n=6), tmp_path / "whole", workers=1)
+    whole = rb.run_study(study, tmp_path / "whole", workers=1)
     pd.testing.assert_frame_equal(_frame(resumed), _frame(whole))
 
 
