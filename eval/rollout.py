@@ -132,10 +132,9 @@ def _chunk(step, args, k, k_stop, state):
                 fate[e] = SIM_FAILED
                 end[e] = k
                 continue
-            rows = block[e]
-            for r in range(report_rows.shape[0]):
-                src = report_rows[r]
-                rows[r, k] = np.float64(obs[e, OBS_X_MEAS]) if src < 0 else out[src, e]
+            for r in range(report_rows.shape[0]):  # indexed, not through a view of the row:
+                src = report_rows[r]               # a view per rig and step costs its refcount
+                block[e, r, k] = np.float64(obs[e, OBS_X_MEAS]) if src < 0 else out[src, e]
             if st & plant.TERMINATED:  # as the scalar loop: termination first
                 fate[e] = TERMINATED
                 end[e] = k
