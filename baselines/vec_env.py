@@ -86,6 +86,11 @@ class _SameStepVectorEnv(PAMTrackVectorEnv):
     native and the scalar env do) and runs the kernel's reset on them
     (:func:`pam_gym.kernel.step_batch` with their done flags set, the native env's own
     reset path), leaving every other env untouched.
+
+    It works on the native env's internal arrays (``_sims``, ``_done``, ``_install``,
+    ...), which have no public form for this: a change there shows in
+    ``tests/test_vec_env_sb3.py``, which holds every step, reset and autoreset to a
+    ``DummyVecEnv`` of scalar envs bit for bit.
     """
 
     def reset_ended(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
