@@ -90,6 +90,7 @@ nav:
   - Controllers: controllers.md
   - "Evaluation (pam-eval)": evaluation.md
   - Robustness: robustness.md
+  - "Tuning (pam-tune)": tuning.md
   - "RL (pam-train)": rl.md
   - "Speed (pam-bench)": speed.md
   - Layout: layout.md

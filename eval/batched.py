@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -101,6 +101,7 @@ Outcome = Trace | Exception
 _CHUNK = 64  # steps recorded time-major before they are copied into the rigs' rows
 _ROWS = len(rollout.RECORD_KEYS)  # recorded rows per rig and sample
 _PROGRESS_EVERY = 500  # steps between progress reports
+_FORWARD_S = 0.05  # the compiled lanes' progress reaches the callback this often, s
 
 
 @dataclass(frozen=True)
@@ -478,15 +479,31 @@ def _compiled_loop(venv: Any, lanes: list[_Lane], obs: np.ndarray, lengths: np.n
         for lane in todo:
             run(lane)
         return
+    # the lanes' threads queue their progress; the caller's callback runs in this thread
+    report, queued = state.report, []
+    state.report = queued.append  # called under ``lock`` only
+
+    def forward() -> None:
+        with lock:
+            seconds, queued[:] = list(queued), []
+        for s in seconds:
+            report(s)
+
     pool = ThreadPoolExecutor(threads, thread_name_prefix="pam-eval-lane")
     try:
-        for future in [pool.submit(run, lane) for lane in todo]:
-            future.result()
+        running = {pool.submit(run, lane) for lane in todo}
+        while running:
+            done, running = wait(running, timeout=_FORWARD_S)
+            forward()
+            for future in done:
+                future.result()  # a bug in a lane's thread: raised here
     except BaseException:
         stop.set()  # Ctrl-C or a bug: the other threads stop after their chunk
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        state.report = report
+        forward()
 
 
 def lane_threads(n_lanes: int) -> int:

@@ -14,6 +14,10 @@ e.g. ``lab/pid``) or ``FIDELITY-randomized/CONTROLLER`` (on randomised plants), 
 Writing (:func:`write_gains`) never replaces a file that is not a gains file of the same
 controller: an existing file of anything else is refused before anything runs
 (:func:`check_output`), and the file is written whole or not at all.
+
+``python -m pam_gym.eval.gains`` prints the table of the shipped files
+(:func:`summary_table`, the one in docs/tuning.md); ``python -m pam_gym.eval.gains
+lab/pid`` the objective of one file per kind of reference (:func:`kind_table`).
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["FORMAT", "SHIPPED_DIR", "GainsFile", "check_output", "gains_overrides",
-           "read_gains", "resolve_gains_path", "shipped_names", "write_gains"]
+           "kind_table", "read_gains", "resolve_gains_path", "shipped_names",
+           "summary_table", "write_gains"]
 
 FORMAT = "pam-gym gains 1"
 """The ``format`` of a gains file (the first key)."""
@@ -53,11 +58,18 @@ class GainsFile:
 
 
 def shipped_names() -> list[str]:
-    """The names of the shipped gains files (``lab/pid``, ...), sorted."""
+    """The names of the shipped gains files (``lab/pid``, ...): by fidelity, the nominal
+    plant before the randomised ones, then by controller."""
     if not SHIPPED_DIR.is_dir():
         return []
-    return sorted(p.relative_to(SHIPPED_DIR).with_suffix("").as_posix()
-                  for p in SHIPPED_DIR.glob("*/*.json"))
+
+    def order(name: str) -> tuple[str, bool, str]:
+        folder, _, controller = name.partition("/")
+        return (folder.removesuffix("-randomized"), folder.endswith("-randomized"),
+                controller)
+
+    return sorted((p.relative_to(SHIPPED_DIR).with_suffix("").as_posix()
+                   for p in SHIPPED_DIR.glob("*/*.json")), key=order)
 
 
 def resolve_gains_path(spec: str | os.PathLike[str]) -> Path:
@@ -216,3 +228,72 @@ def write_gains(path: str | os.PathLike[str], record: Mapping[str, Any]) -> Path
         if tmp.exists():
             tmp.unlink()
     return target
+
+
+def _fmt(value: Any) -> str:
+    return str(value) if isinstance(value, bool) else f"{value:.4g}"
+
+
+def summary_table(names: Sequence[str] | None = None) -> str:
+    """A Markdown table of gains files (default: the shipped ones): per file its
+    objective and parts at the defaults and tuned (mm; reversals per second), the best
+    trial of how many, and the tuned gains (4 significant digits)."""
+    rows = ["| gains | objective: defaults -> tuned | tracking | S.S. | reversals/s | "
+            "best trial | tuned gains (defaults in Search spaces) |",
+            "|---|---|---|---|---|---|---|"]
+    for name in shipped_names() if names is None else names:
+        r = read_gains(name).record
+        d, b = r["at_defaults"], r["best"]
+        pair = {key: f"{d[key]:{digits}} -> {b[key]:{digits}}" for key, digits in (
+            ("objective_mm", ".4f"), ("tracking_mm", ".4f"), ("ss_mm", ".4f"),
+            ("reversals_per_s", ".1f"))}
+        gains = ", ".join(f"`{k}` {_fmt(v)}" for k, v in r["gains"].items())
+        rows.append(f"| `{name}` | {pair['objective_mm']} | {pair['tracking_mm']} | "
+                    f"{pair['ss_mm']} | {pair['reversals_per_s']} | {r['best_trial']} of "
+                    f"{r['trials']} | {gains} |")
+    return "\n".join(rows)
+
+
+def kind_table(name: str) -> str:
+    """A Markdown table of one gains file's objective per kind of reference, at the
+    defaults and tuned, on the training set it records
+    (:func:`pam_gym.eval.tune.costs_by_kind`)."""
+    from pam_gym.eval.tune import costs_by_kind
+    from pam_gym.eval.tune_objective import training_set
+
+    g = read_gains(name)
+    ts = training_set(**g.record["training_set"])
+    at = {"defaults": costs_by_kind(g.controller, {}, ts),
+          "tuned": costs_by_kind(g.controller, g.gains, ts)}
+    rows = [f"`{name}` | objective: defaults -> tuned | tracking | S.S. | reversals/s",
+            "|---|---|---|---|---|"]
+    rows[0] = "| " + rows[0] + " |"
+    for kind in at["tuned"]:
+        d, b = at["defaults"][kind], at["tuned"][kind]
+        rows.append(f"| {kind} | {d.objective_mm:.4f} -> {b.objective_mm:.4f} | "
+                    f"{d.tracking_mm:.4f} -> {b.tracking_mm:.4f} | {d.ss_mm:.4f} -> "
+                    f"{b.ss_mm:.4f} | {d.reversals_per_s:.1f} -> {b.reversals_per_s:.1f} |")
+    return "\n".join(rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m pam_gym.eval.gains [NAME ...]``: the table of the shipped files, or
+    each named file's objective per kind of reference."""
+    import sys
+
+    names = list(sys.argv[1:] if argv is None else argv)
+    if not names:
+        print(summary_table())
+        return 0
+    for name in names:
+        try:
+            print(kind_table(name))
+        except ValueError as err:
+            sys.stderr.write(f"python -m pam_gym.eval.gains: error: {err}\n")
+            return 2
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -58,7 +58,7 @@ from pam_gym.eval.tune_objective import (
     training_set,
 )
 
-__all__ = ["OBJECTIVE_VERSION", "GainRange", "TuneResult", "evaluate_gains",
+__all__ = ["OBJECTIVE_VERSION", "GainRange", "TuneResult", "costs_by_kind", "evaluate_gains",
            "search_space", "study_settings", "tune"]
 
 OBJECTIVE_VERSION = 1
@@ -148,6 +148,22 @@ def evaluate_gains(controller: str, gains: Mapping[str, Any], ts: TrainingSet,
     outcomes = run_jobs([Job(controller, rigs, dict(gains))],
                         batch_size=DEFAULT_BATCH_SIZE if batch_size is None else batch_size)[0]
     return score_outcomes(outcomes, ts.cases)
+
+
+def costs_by_kind(controller: str, gains: Mapping[str, Any], ts: TrainingSet,
+                  batch_size: int | None = None) -> dict[str, TrialCost]:
+    """The objective of one set of gains per kind of reference (``random_sine``, ...):
+    :func:`evaluate_gains` on the rigs of each kind, from the same single harness call."""
+    from pam_gym.eval.batched import DEFAULT_BATCH_SIZE, Job, Rig, run_jobs
+
+    rigs = tuple(Rig(c.experiment, c.seed, c.params, c.lab) for c in ts.cases)
+    outcomes = run_jobs([Job(controller, rigs, dict(gains))],
+                        batch_size=DEFAULT_BATCH_SIZE if batch_size is None else batch_size)[0]
+    kinds: dict[str, list[int]] = {}
+    for i, case in enumerate(ts.cases):
+        kinds.setdefault(case.experiment.title, []).append(i)
+    return {kind: score_outcomes([outcomes[i] for i in idx], [ts.cases[i] for i in idx])
+            for kind, idx in kinds.items()}
 
 
 def study_settings(controller: str, ts: TrainingSet,

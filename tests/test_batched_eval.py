@@ -478,11 +478,24 @@ def test_ctrl_c_in_the_compiled_loop_keeps_the_batches_that_finished(monkeypatch
     assert (result.frame["status"] == "ok").all()
 
 
-def test_the_progress_counts_every_rigs_simulated_time_once(no_python_steps) -> None:
-    seconds = []
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_progress_counts_every_rigs_simulated_time_once_in_the_callers_thread(
+        monkeypatch, no_python_steps, threads) -> None:
+    import threading
+
+    monkeypatch.setattr(batched, "lane_threads", lambda n: min(n, threads))
+    seconds, callers = [], set()
+
+    def progress(s):
+        seconds.append(s)
+        callers.add(threading.current_thread())
+
     rigs = tuple(batched.Rig(get(e), 0, preset(), LabConfig.lab()) for e in ("step", "poly7"))
-    batched.run_jobs([batched.Job("pid", rigs), batched.Job(("boom", lambda: _CompiledHold(
-        boom=50)), rigs)], on_progress=seconds.append)
+    got = batched.run_jobs([batched.Job("pid", rigs), batched.Job(("boom", lambda: _CompiledHold(
+        boom=50)), rigs)], on_progress=progress)
     assert sum(seconds) == pytest.approx(2 * (get("step").duration_s
                                               + get("poly7").duration_s))
     assert len(seconds) > 4  # reported as the chunks go, not only at the end
+    assert callers == {threading.current_thread()}
+    for rig, trace in zip(rigs, got[0], strict=True):  # and the lanes' threads change nothing
+        assert_same_trace(trace, run_episode("pid", rig.experiment, 0))
