@@ -390,3 +390,15 @@ def test_the_tuning_page_shows_the_shipped_files() -> None:
     assert gains_files.summary_table() in page
     for name in gains_files.shipped_names():
         assert gains_files.read_gains(name).record["command"] in page, name
+
+
+def test_the_objective_per_kind_adds_up_to_the_objective() -> None:
+    g = gains_files.read_gains("lab/pid")
+    ts = obj.training_set(**g.record["training_set"])
+    kinds = tuning.costs_by_kind("pid", g.gains, ts)
+    assert list(kinds) == [f"random_{k}" for k in obj.KINDS]
+    assert all(c.rigs == 4 for c in kinds.values())  # 16 references, 4 of each kind
+    mean = sum(c.objective_mm for c in kinds.values()) / 4
+    assert mean == pytest.approx(g.record["objective_mm"], rel=1e-12)
+    table = gains_files.kind_table("lab/pid")
+    assert table.count("\n") == 5 and "random_steps" in table
