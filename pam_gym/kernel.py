@@ -7,16 +7,17 @@ time, evaluates the reference (:func:`pam_gym.references.evaluate_segment` on th
 env's current segment, kept in its state), reads the sensors
 (:func:`pam_gym.sensors.measure`), writes the observation
 (:func:`pam_gym.observation.fill_observation`) and the reward
-(:func:`pam_gym.observation.reward`) and checks the physical range. An env at fidelity
-``rig`` (a :class:`pam_gym.rig.RigConfig` with some element on) is integrated by
-:func:`_integrate_rig` instead, one env at a time: the rig tier's state, RK4 with sub-steps
-of at most 0.1 ms, the line's delay ring and the I/O latency (:mod:`pam_gym.rig`). The scalar env's
-:func:`step_one` runs the three on one env; :func:`step_batch` runs them on the envs of
-the vector env in blocks of :data:`LANES`, integrating the envs of a block in lockstep
-so that the CPU overlaps their independent chains of arithmetic. Every env goes
-through the same operations in the same order either way, so the physics, the draw
-order of the noise and the floating-point results are the same in both, bit for bit,
-and so are they whatever the block, the neighbours or the number of threads.
+(:func:`pam_gym.observation.reward`) and checks the physical range. An env at
+fidelity ``rig`` (a :class:`pam_gym.rig.RigConfig` with some element on) is integrated by
+:func:`_integrate_rig` instead, one env at a time: the rig tier's state, RK4 with
+sub-steps of at most 0.1 ms, the line's delay ring and the I/O latency
+(:mod:`pam_gym.rig`). The scalar env's :func:`step_one` runs the three on one env;
+:func:`step_batch` runs them on the envs of the vector env in blocks of :data:`LANES`,
+integrating the envs of a block in lockstep so that the CPU overlaps their independent
+chains of arithmetic. Every env goes through the same operations in the same order
+either way, so the physics, the draw order of the noise and the floating-point results
+are the same in both, bit for bit, and so are they whatever the block, the neighbours or
+the number of threads.
 
 The kernels are compiled with numba's ``error_model="numpy"`` (a division by zero
 gives inf or NaN, which the finiteness check reports as :data:`NONFINITE`, as inside a
@@ -39,16 +40,6 @@ REWARD                reward of the last step                                   
 DT, H, N_SUB          control period, integration sub-step, sub-steps per period s, s, 1
 SPOOL_HALF            exp(-H / (2 tau)) of the spool lag, 0 for none            1
 SUBSTEPS              sub-steps the env integrates in this step (0: none)       1
-RIG_ON                1: the rig tier's integrator (:func:`_integrate_rig`)     1
-VALVE_CMD             the command the valve acts on this period (I/O latency)  V
-LAT_Q0, LAT_Q1        commands 1 and 2 samples old, on their way to the valve  V
-T_GAS                 chamber gas temperature (the rig's heat transfer)        K
-F_H1 ... F_H4         the braid's four Maxwell-slip forces                     N
-F_FRIC                the guide's friction force                               N
-LINE_STAGES           the line's delay in RK4 stage steps (half a sub-step)    1
-RING_POS              slot of RING holding the spool opening at TIME           index
-RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)  SI
-RING ...              the line's delay ring: spool opening at every stage time V
 POS_STD, POS_Q        position noise (1 sigma) and quantum                      m
 PR_STD, PR_Q          pressure noise (1 sigma) and quantum                      Pa
 W_U, W_DU             reward weights on a^2 and (a - a_prev)^2                  1
@@ -60,6 +51,16 @@ ACTION_PREV           previous clipped action                                   
 PRE_X ... PRE_U       state before the last step (for error messages)           as X..U
 RATE                  control rate (t_k = k / RATE exactly as documented)        Hz
 SEGMENT               the reference segment that holds TIME                     index
+RIG_ON                1: the rig tier's integrator (:func:`_integrate_rig`)     1
+VALVE_CMD             the command the valve acts on this period (I/O latency)   V
+LAT_Q0, LAT_Q1        commands 1 and 2 samples old, on their way to the valve   V
+T_GAS                 chamber gas temperature (the rig's heat transfer)         K
+F_H1 ... F_H4         the braid's four Maxwell-slip forces                      N
+F_FRIC                the guide's friction force                                N
+LINE_STAGES           the line's delay in RK4 stage steps (half a sub-step)     1
+RING_POS              slot of RING holding the spool opening at TIME            index
+RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)   SI
+RING ...              the line's delay ring: the spool at every stage time      V
 ====================  ========================================================  ========
 
 What an env reports after a reset or a step is read from these slots in one place:
