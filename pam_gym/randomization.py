@@ -196,9 +196,11 @@ class RigRandomization:
                 changes[name] = float(rng.uniform(bounds[0], bounds[1]))
         return rig.replace(**changes) if changes else rig
 
-    def check(self) -> None:
+    def check(self, u_max_v: float | None = None) -> None:
         """Fail now if an end of a range is not a valid rig (:class:`RigConfig`).
 
+        :param u_max_v: the plant's valve range, V: the dead band and offset must fit it
+            (:meth:`RigConfig.check_plant`); None skips that check.
         :raises ValueError: naming the field, the value and what is violated.
         """
         for name in _RIG_FIELDS:
@@ -207,7 +209,9 @@ class RigRandomization:
                 if name == "io_latency_samples":
                     value = int(value)
                 try:
-                    RigConfig().replace(**{name: value})
+                    rig = RigConfig().replace(**{name: value})
+                    if u_max_v is not None:
+                        rig.check_plant(u_max_v)
                 except ValueError as err:
                     raise ValueError(
                         f"domain randomisation reaches an impossible rig at {name} = "
@@ -373,7 +377,7 @@ class DomainRandomization:
                     f"{err}. Narrow that range."
                 ) from None
         if self.rig is not None:
-            self.rig.check()
+            self.rig.check(params.u_max)
 
 
 #: The plant and sensor fields, in draw order (the rig's ranges come after, in ``rig``).

@@ -266,6 +266,9 @@ def test_the_rig_ranges_are_section_six_and_bad_ones_are_refused():
     with pytest.raises(ValueError, match="impossible rig at line_length_m = 3"):
         PAMTrackEnv(fidelity="rig",
                     randomize=DomainRandomization(rig=RigRandomization(line_length_m=(1, 3))))
+    with pytest.raises(ValueError, match=r"impossible rig at valve_dead_band_v = 3: .*below"):
+        PAMTrackEnv(fidelity="rig", randomize=DomainRandomization(
+            rig=RigRandomization(valve_dead_band_v=(0.0, 3.0))))
     with pytest.raises(ValueError, match="whole samples"):
         RigRandomization(io_latency_samples=(0, 1.5))
     with pytest.raises(ValueError, match="fidelity is not a rig"):
