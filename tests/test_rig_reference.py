@@ -7,9 +7,10 @@ of the same equations, so agreement says that both compute the same rig. Held as
 ``pam-eval --fidelity rig --controller pismc --seeds 3`` computes them (mean over seeds 0-2):
 every max error, the step's steady-state error and the step's overshoot within 10 %, the
 poly7_rest steady-state error within 35 %: that figure is the largest error of a
-chattering loop in two 1 s windows at the sensor's noise floor and moves by 30 % with a 1 %
-change of the line's attenuation (measured 0.029 mm against 0.039 mm; docs/model.md says
-why).
+chattering loop in two 1 s windows at the sensor's noise floor, scatters with the seed
+(0.0305 +- 0.0055 mm over twenty seeds) and is lowered by the guide friction holding the
+payload at rest (0.037 mm without it); measured 0.029 mm against 0.039 mm, docs/model.md
+says why.
 """
 
 from __future__ import annotations
