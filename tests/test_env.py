@@ -47,7 +47,8 @@ def _actions(n: int, seed: int = 1) -> np.ndarray:
 
 # --- API conformance ------------------------------------------------------------------
 @pytest.mark.parametrize(
-    "kwargs", [{}, {"reference": "sine_1hz", "fidelity": "ideal"}, {"randomize": True}]
+    "kwargs", [{}, {"reference": "sine_1hz", "fidelity": "ideal"}, {"randomize": True},
+               {"fidelity": "rig", "randomize": True}]
 )
 def test_gymnasium_env_checker_passes_without_warnings(kwargs):
     from gymnasium.utils.env_checker import check_env
