@@ -469,3 +469,28 @@ def test_a_config_naming_the_native_wrapper_trains_on_the_native_env(tmp_path):
                  checkpoint_freq=10_000,
                  config=_tiny_ppo(tmp_path, vec_env_wrapper=NATIVE_WRAPPER))
     assert card["vec_env"] == "native" and card["status"] == "done"
+
+
+def test_the_throughput_command_prints_both_sides_and_their_ratio(capsys):
+    from pam_gym.baselines.throughput import ROLLOUT
+    from pam_gym.baselines.throughput import main as throughput
+
+    assert throughput(["--rounds", "1", "--rollouts", "1"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = {line.split()[0]: line.split() for line in out if "|" in line}
+    assert rows["dummy"][1:4] == ["8", "512", str(ROLLOUT)]
+    assert rows["native"][1:4] == ["64", "64", str(ROLLOUT)]
+    ratio = float(out[-1].split(": ")[1].split("x")[0])
+    assert ratio == pytest.approx(float(rows["native"][4]) / float(rows["dummy"][4]),
+                                  rel=0.01)
+
+
+def test_the_throughput_command_refuses_an_env_count_that_does_not_divide_the_rollout(
+        capsys):
+    from pam_gym.baselines.throughput import main as throughput
+
+    with pytest.raises(SystemExit) as stop:
+        throughput(["--native-envs", "48"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "48 envs do not divide" in err
