@@ -193,6 +193,17 @@ _RECONSTRUCTED: dict[str, float] = {
 PRESETS: dict[str, dict[str, float]] = {
     "reconstructed": dict(_RECONSTRUCTED),
     "geometry_fixed": {**_RECONSTRUCTED, "mu": 15.1e-3, "Cf": 0.28},
+    # The rig tier's calibration (docs/calibration.md): ``pam-calibrate --out
+    # docs/calibration/rig`` fits c, k, mu and Cf at fidelity rig to Table 4 and the
+    # step's bounds; these are its calibration.json's values in SI (a test holds them
+    # equal).
+    "rig_calibrated": {
+        **_RECONSTRUCTED,
+        "c": 588.7741787323956,
+        "k": 9643.184003685621,
+        "mu": 0.00010374630032323806,
+        "Cf": 0.5003757358763864,
+    },
     "paper_as_printed": {
         **_RECONSTRUCTED,
         "b": 22.5e-3,
@@ -209,8 +220,9 @@ PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
 def preset(name: str = "reconstructed") -> PAMParams:
     """Build a named preset (docs/model.md, "Parameter presets").
 
-    :param name: ``reconstructed`` (default), ``geometry_fixed`` or ``paper_as_printed``
-        (which is refused: it violates b > L0).
+    :param name: ``reconstructed`` (default), ``geometry_fixed``, ``rig_calibrated``
+        (the mechanics and valve fitted at fidelity ``rig``, docs/calibration.md) or
+        ``paper_as_printed`` (which is refused: it violates b > L0).
     :raises ValueError: unknown name, or the preset is physically impossible.
     """
     if name not in PRESETS:

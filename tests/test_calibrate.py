@@ -121,3 +121,19 @@ def test_bad_flags_exit_2_with_one_line(argv, capsys) -> None:
         cal.main(argv)
     assert stop.value.code == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_the_rig_calibrated_preset_is_the_committed_calibrations_result() -> None:
+    from pathlib import Path
+
+    from pam_gym.params import preset
+
+    doc = json.loads((Path(__file__).parents[1] / "docs" / "calibration" / "rig"
+                      / "calibration.json").read_text())
+    assert doc["command"] == "pam-calibrate --out docs/calibration/rig"
+    plant, lab, gains = cal.candidate_setup(doc["calibrated"], "rig", None)
+    shipped = preset("rig_calibrated")
+    for name in ("c", "k", "mu", "Cf"):
+        assert getattr(shipped, name) == getattr(plant, name), name
+    assert shipped.replace(c=1.31e3, k=9.5e3, mu=1.51e-3, Cf=0.5898) == preset()
+    assert gains == {"gain_v_per_m_s3": 1e-3} and lab.position_noise_m == 3.5e-6

@@ -64,7 +64,8 @@ def test_geometry_fixed_has_table_mu_15_1e_3_and_cf_0_28() -> None:
 
 
 def test_preset_names_are_the_three_documented_ones() -> None:
-    assert set(PRESET_NAMES) == {"reconstructed", "geometry_fixed", "paper_as_printed"}
+    assert set(PRESET_NAMES) == {"reconstructed", "geometry_fixed", "rig_calibrated",
+                                 "paper_as_printed"}
 
 
 def test_paper_as_printed_is_refused_naming_b_l0_and_the_negative_volume() -> None:
