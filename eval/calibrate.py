@@ -37,8 +37,8 @@ only the position noise is free (:mod:`pam_gym.eval.calibration`: a grid over 0-
 
 Outputs (``--out DIR``, a folder of this command's own): ``calibration.json`` (the
 calibrated values, objective, budget, command), ``residuals.csv`` and ``residuals.md``
-(every target: paper, shipped values, calibrated, ratio) and ``trials.csv`` (every
-trial).
+(every target: paper, shipped values, calibrated, ratio, and the range of the ratio over
+the trials near the best) and ``trials.csv`` (every trial and its eight figures).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ import pandas as pd
 from pam_gym.eval.paper import PAPER_STEP, TABLE4
 
 __all__ = ["DEFAULT_FREE", "DEFAULT_SEEDS", "DEFAULT_TRIALS", "FAILED_J", "SPACE", "TARGETS",
-           "Calibration", "Quantity", "Target", "calibrate", "candidate_setup", "main",
+           "NEAR_BEST", "Calibration", "Quantity", "Target", "calibrate", "candidate_setup", "main",
            "objective", "residuals"]
 
 DEFAULT_TRIALS = 300
@@ -259,17 +259,35 @@ def objective(measured: Mapping[str, float]) -> float:
     return float(np.mean([t.cost(measured[t.label]) for t in TARGETS]))
 
 
-def residuals(shipped: Mapping[str, float], calibrated: Mapping[str, float]) -> pd.DataFrame:
+NEAR_BEST = 2.0
+"""A trial is near the best when its J is at most this many times the best J."""
+
+
+def residuals(shipped: Mapping[str, float], calibrated: Mapping[str, float],
+              trials: pd.DataFrame | None = None) -> pd.DataFrame:
     """The residual table: one row per target with the paper's figure, the figures with
     the shipped and the calibrated values, the calibrated one's ratio to the paper and
-    its cost (its term of J)."""
+    its cost (its term of J). With the study's ``trials`` (their ``value`` and
+    ``user_attrs_<target>`` columns), also the range of each target's ratio over the
+    trials near the best (J <= :data:`NEAR_BEST` x the best): how tightly the
+    calibration pins each figure, and how close to the paper's any good fit comes."""
+    near = None
+    if trials is not None and len(trials):
+        done = trials[np.isfinite(trials["value"].to_numpy(float))]
+        near = done[done["value"] <= NEAR_BEST * done["value"].min()]
     rows = []
     for t in TARGETS:
         m = calibrated[t.label]
-        rows.append({"target": t.label, "kind": "= paper" if t.kind == "match" else "<= paper",
-                     "paper": t.value, "shipped": shipped[t.label], "calibrated": m,
-                     "ratio": m / t.value if math.isfinite(m) else math.nan,
-                     "cost": t.cost(m)})
+        row = {"target": t.label, "kind": "= paper" if t.kind == "match" else "<= paper",
+               "paper": t.value, "shipped": shipped[t.label], "calibrated": m,
+               "ratio": m / t.value if math.isfinite(m) else math.nan,
+               "cost": t.cost(m)}
+        col = f"user_attrs_{t.label}"
+        if near is not None and col in near:
+            ratios = near[col].to_numpy(float) / t.value
+            row["near_best_ratio_min"] = float(np.nanmin(ratios))
+            row["near_best_ratio_max"] = float(np.nanmax(ratios))
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -360,7 +378,7 @@ def calibrate(fidelity: Any = "rig", params: Any = None, trials: int = DEFAULT_T
                                           "state"))
     return Calibration(best=best, best_j=objective(m_best), shipped=shipped,
                        shipped_j=objective(m_shipped),
-                       residuals=residuals(m_shipped, m_best), trials=table)
+                       residuals=residuals(m_shipped, m_best, table), trials=table)
 
 
 def _markdown(frame: pd.DataFrame) -> str:

@@ -79,6 +79,20 @@ def test_the_first_trial_is_the_shipped_plant_and_a_study_resumes(small_study) -
         resumed.residuals.set_index("target").loc["step overshoot_mm", "shipped"])
 
 
+def test_the_residuals_give_each_ratios_range_over_the_trials_near_the_best() -> None:
+    labels = [t.label for t in cal.TARGETS]
+    fig = {t.label: t.value for t in cal.TARGETS}
+    trials = {"value": [0.01, 0.015, 0.5]}
+    for label in labels:
+        trials[f"user_attrs_{label}"] = [fig[label], 1.5 * fig[label], 9.0 * fig[label]]
+    import pandas as pd
+
+    table = cal.residuals(fig, fig, pd.DataFrame(trials)).set_index("target")
+    assert list(table["near_best_ratio_min"]) == [1.0] * 8  # the J = 0.5 trial is left out
+    assert list(table["near_best_ratio_max"]) == pytest.approx([1.5] * 8, rel=1e-12)
+    assert "near_best_ratio_min" not in cal.residuals(fig, fig).columns
+
+
 def test_by_default_only_the_plants_mechanics_and_valve_are_searched() -> None:
     assert cal.DEFAULT_FREE == ("c", "k", "mu", "Cf")
 
