@@ -55,8 +55,9 @@ from pam_gym.observation import OBS_X_MEAS
 
 __all__ = ["CHUNK_STEPS", "FATES", "RECORD_KEYS", "LaneRollout", "has_compiled_step"]
 
-#: Steps the compiled loop takes before it returns to Python (at most; ~30 ms for 45
-#: rigs of the built-in controllers on the project's machine).
+#: Steps the compiled loop takes before it returns to Python (at most): short enough that
+#: progress and Ctrl-C come through within a fraction of a second, long enough that the
+#: return costs nothing measurable.
 CHUNK_STEPS = 2048
 
 # A rig's fate (``LaneRollout.fate``), and what the batch does with it.
