@@ -55,9 +55,9 @@ from pam_gym.observation import OBS_X_MEAS
 
 __all__ = ["CHUNK_STEPS", "FATES", "RECORD_KEYS", "LaneRollout", "has_compiled_step"]
 
-#: Steps the compiled loop takes before it returns to Python (at most): short enough that
-#: progress and Ctrl-C come through within a fraction of a second, long enough that the
-#: return costs nothing measurable.
+#: Steps the compiled loop takes before it returns to Python (at most), so that progress
+#: and Ctrl-C come through while a lane runs. It returns more often anyway: whenever a
+#: running rig has used up its noise block, every 512 steps.
 CHUNK_STEPS = 2048
 
 # A rig's fate (``LaneRollout.fate``), and what the batch does with it.
