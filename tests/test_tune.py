@@ -254,6 +254,7 @@ def test_parallel_jobs_share_one_storage_and_the_budget(tmp_path, capsys) -> Non
     code, out, err = _run(pam_tune, ["--controller", "pid", "--trials", "4", *SMALL,
                                      "--storage", storage, "--jobs", "2"], capsys)
     assert code == 0, err
+    assert "4 completed trials" in out
     assert _completed(storage, "pid-lab") == 4
 
 
