@@ -130,3 +130,9 @@ def test_rl_zoo3_with_the_native_wrapper_trains_on_the_native_env_to_the_same_we
                           PPO.load(run / "PAM-Track-v0.zip", device="cpu").policy.parameters()])
                for run in (zoo_run, zoo_native_run)]
     assert torch.equal(weights[0], weights[1])
+
+
+def test_a_native_rl_zoo3_run_loads_as_a_controller_with_its_statistics(zoo_native_run):
+    ctrl = controllers.make("ppo", model_path=zoo_native_run)
+    assert ctrl.policy_hz == 100.0
+    assert ctrl.files.vecnormalize == zoo_native_run / "PAM-Track-v0" / "vecnormalize.pkl"
