@@ -17,7 +17,7 @@ scored deterministically on a fixed set of HELD-OUT random references (env seeds
 The training envs are :class:`pam_gym.baselines.vec_env.NativeVecEnv` (the native vector
 env as an SB3 ``VecEnv``, in a ``VecMonitor``): one compiled step for all ``n_envs``
 envs. ``--vec-env dummy`` trains on SB3's ``DummyVecEnv`` of scalar envs (each in a
-``Monitor``) instead, as earlier versions did; both give the same trajectories bit for bit,
+``Monitor``) instead; both give the same trajectories bit for bit,
 so the same seed trains the same weights on either (only the logged episode returns
 differ, in the last digits: ``VecMonitor`` sums the float32 rewards SB3 passes on,
 ``Monitor`` the env's float64 ones). ``--n-envs N`` overrides the config's ``n_envs``
