@@ -187,7 +187,9 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     ``t`` (s), ``x`` (true contraction, m), ``x_dot`` (m/s), ``pressure`` (true absolute
     chamber pressure, Pa), ``x_ref`` (m), ``voltage`` (the command applied over the last
     period after clipping, V; 0 at reset), ``spool_voltage`` (the lagged spool opening at
-    ``t`` as the command that holds it, V; ``voltage`` for an ideal valve; 0 at reset).
+    ``t`` as the command that holds it, V; ``voltage`` for an ideal valve; 0 at reset; at
+    fidelity ``"rig"`` the opening the flow goes through, after the I/O latency and the
+    line's delay and attenuation).
 
     Attributes of the current episode: ``reference`` (the ``Reference``), ``params``
     (the ``PAMParams``) and ``lab`` (the ``LabConfig``).

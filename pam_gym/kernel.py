@@ -59,6 +59,8 @@ F_H1 ... F_H4         the braid's four Maxwell-slip forces                      
 F_FRIC                the guide's friction force                                N
 LINE_STAGES           the line's delay in RK4 stage steps (half a sub-step)     1
 RING_POS              slot of RING holding the spool opening at TIME            index
+SPOOL_STATE           the rig's spool (its lag's state; U_SPOOL: what the flow  V
+                      sees, phi times the spool LINE_STAGES stage steps earlier)
 RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)   SI
 RING ...              the line's delay ring: the spool at every stage time      V
 ====================  ========================================================  ========
@@ -130,8 +132,8 @@ SEGMENT = 28
 SUBSTEPS = 29
 RIG_ON, VALVE_CMD, LAT_Q0, LAT_Q1, T_GAS = range(30, 35)
 F_H1, F_H2, F_H3, F_H4, F_FRIC = range(35, 40)
-LINE_STAGES, RING_POS = 40, 41
-RIG_Q = 42  # N_Q slots
+LINE_STAGES, RING_POS, SPOOL_STATE = 40, 41, 42
+RIG_Q = 43  # N_Q slots
 RING = RIG_Q + N_Q  # DELAY_RING_SLOTS slots
 N_SIM = RING + DELAY_RING_SLOTS
 
@@ -147,7 +149,7 @@ INFO_SLOTS: dict[str, int] = {
     "pressure": P,
     "x_ref": X_REF,
     "voltage": VOLTAGE,
-    "spool_voltage": U_SPOOL,  # the lagged spool opening (as a command, V) at t
+    "spool_voltage": U_SPOOL,  # the spool opening the flow goes through (as a command, V) at t
 }
 #: The keys of ``info``, in order.
 INFO_KEYS: tuple[str, ...] = tuple(INFO_SLOTS)
@@ -391,6 +393,7 @@ def _reset(sim, p, breaks, coefs, sines, noise, obs):
         sim[F_H4] = 0.0
         sim[F_FRIC] = 0.0
         sim[RING_POS] = 0.0
+        sim[SPOOL_STATE] = 0.0
         for i in range(DELAY_RING_SLOTS):
             sim[RING + i] = 0.0
     fill_observation(obs, xm, pm, xr, vr, ar, jr, 0.0, 0.0)
@@ -424,8 +427,9 @@ def _begin_step(sim, p, action):
             sim[LAT_Q1] = sim[LAT_Q0]
             sim[LAT_Q0] = u
         sim[VALVE_CMD] = c
-        u = c
-    if sim[SPOOL_HALF] == 0.0:
+        if sim[SPOOL_HALF] == 0.0:
+            sim[SPOOL_STATE] = c  # no lag: the spool is the command
+    elif sim[SPOOL_HALF] == 0.0:
         sim[U_SPOOL] = u  # no lag: the spool is the command (as in advance())
     sim[SUBSTEPS] = sim[N_SUB]
     return 0
@@ -524,16 +528,18 @@ def _integrate_rig(sim, p):
 
     The state is :mod:`pam_gym.rig_dynamics`'s (x, v, P, T_g, four Maxwell-slip forces and
     the friction force), the right-hand side :func:`pam_gym.rig_dynamics.rig_derivative`.
-    The valve acts on VALVE_CMD (the command after the I/O latency) through the spool lag,
-    integrated exactly as in :func:`_integrate`. With the line on, the spool opening at
-    each RK4 stage time (half a sub-step apart) is written into the ring, and the flow
-    sees ``phi`` times the one LINE_STAGES stage steps earlier. After each sub-step P is
-    clamped to [Patm, Ps] and each elastoplastic force to its bound (exact for them).
+    The valve acts on VALVE_CMD (the command after the I/O latency) through the spool lag
+    (its state SPOOL_STATE), integrated exactly as in :func:`_integrate`. With the line
+    on, the spool opening at each RK4 stage time (half a sub-step apart) is written into
+    the ring, and the flow sees ``phi`` times the one LINE_STAGES stage steps earlier;
+    U_SPOOL (``info["spool_voltage"]``) is left at the opening the flow sees at the end.
+    After each sub-step P is clamped to [Patm, Ps] and each elastoplastic force to its
+    bound (exact for them).
     """
     q = sim[RIG_Q:RIG_Q + N_Q]
     x, v, pr, tg = sim[X], sim[V], sim[P], sim[T_GAS]
     f1, f2, f3, f4, ff = sim[F_H1], sim[F_H2], sim[F_H3], sim[F_H4], sim[F_FRIC]
-    us = sim[U_SPOOL]
+    us = sim[SPOOL_STATE]
     c = sim[VALVE_CMD]
     h = sim[H]
     half = sim[SPOOL_HALF]
@@ -590,8 +596,10 @@ def _integrate_rig(sim, p):
         us = ub
     sim[X], sim[V], sim[P], sim[T_GAS] = x, v, pr, tg
     sim[F_H1], sim[F_H2], sim[F_H3], sim[F_H4], sim[F_FRIC] = f1, f2, f3, f4, ff
-    sim[U_SPOOL] = us
+    sim[SPOOL_STATE] = us
     sim[RING_POS] = pos
+    # what info reports: the opening the flow goes through at the step's end
+    sim[U_SPOOL] = phi * sim[RING + (pos - lag + size) % size] if line else us
 
 
 @njit(cache=True, inline="always")

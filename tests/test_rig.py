@@ -354,3 +354,21 @@ def test_the_batched_harness_at_rig_gives_the_scalar_loops_traces_bit_for_bit():
             one = run_episode(ctrl, "step", seed, fidelity="rig")
             for name in ("t", "x", "x_ref", "voltage", "pressure", "spool_voltage"):
                 assert np.array_equal(getattr(one, name), getattr(trace, name)), (ctrl, name)
+
+
+def test_info_spool_voltage_is_the_opening_the_flow_goes_through_after_the_line():
+    """At fidelity rig, ``spool_voltage`` is phi times the spool one line delay earlier:
+    with no spool lag and a full command from rest, 0 until the delay has passed, then
+    phi u_max."""
+    rig = RigConfig.off().replace(line=True, line_length_m=1.0, line_attenuation=0.9,
+                                  valve_bandwidth_hz=math.inf)
+    env = PAMTrackEnv("step", fidelity=rig, control_hz=10_000.0)
+    env.reset(seed=0)
+    seen = []
+    for _ in range(40):
+        _, _, _, _, info = env.step(np.array([1.0]))
+        seen.append((round(info["t"] * 1e4), info["spool_voltage"]))
+    delay_steps = round(1.0 / 343.0 / 1e-4)  # 29 sub-steps of 0.1 ms: 2.9 ms
+    assert all(u == 0.0 for k, u in seen if k < delay_steps)
+    assert all(u == pytest.approx(0.9 * P.u_max) for k, u in seen if k > delay_steps)
+    assert env._sim[kernel.SPOOL_STATE] == P.u_max  # the spool itself is open
