@@ -33,14 +33,17 @@ it in place.
 
 The loop is generic in the controller kernel (numba compiles one specialisation per
 kernel). For the built-in kernels it is compiled once and cached on disk
-(:data:`_CACHED`); for any other kernel it is compiled on first use in each process (a
-function passed as an argument keeps numba from caching).
+(:data:`_CACHED`), afresh whenever a source of the plant or of the controllers changes
+(:func:`_cached_chunks`); for any other kernel it is compiled on first use in each
+process (a function passed as an argument keeps numba from caching).
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -157,24 +160,50 @@ def _any_chunk(step, args, k, k_stop, state):
     return _chunk(step, args, k, k_stop, state)
 
 
-@njit(cache=True, nogil=True)
-def _pismc_chunk(args, k, k_stop, state):
-    return _chunk(_pismc_step, args, k, k_stop, state)
+def _source_stamp() -> str:
+    """A hash of the sources the built-in loops are compiled from: every module of
+    ``pam_gym`` (the plant's kernel and what it calls), of ``pam_gym.controllers`` (the
+    controller kernels) and this one."""
+    digest = hashlib.sha256()
+    for folder in (Path(plant.__file__).parent, Path(_pid_step.py_func.__code__.co_filename
+                                                        ).parent):
+        for path in sorted(folder.glob("*.py")):
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()
 
 
-@njit(cache=True, nogil=True)
-def _pid_chunk(args, k, k_stop, state):
-    return _chunk(_pid_step, args, k, k_stop, state)
+def _cached_chunks(stamp: str) -> dict[Any, Callable[..., tuple[int, int]]]:
+    """The loop for each built-in controller kernel, compiled once and cached on disk.
 
+    numba's disk cache notices a change of the file that defines a function but not of
+    the files of the functions it calls, and these loops compile in the plant's and the
+    controllers' kernels: a cache compiled before those changed would run the old
+    physics. ``stamp`` (:func:`_source_stamp`) is read by each loop, which makes it part
+    of numba's cache key (numba hashes a closure's variables into it), so a change of
+    any of those sources compiles the loops afresh.
+    """
 
-@njit(cache=True, nogil=True)
-def _smc_chunk(args, k, k_stop, state):
-    return _chunk(_smc_step, args, k, k_stop, state)
+    @njit(cache=True, nogil=True)
+    def pismc_chunk(args, k, k_stop, state):
+        stamp  # noqa: B018  (in the cache key: the docstring)
+        return _chunk(_pismc_step, args, k, k_stop, state)
+
+    @njit(cache=True, nogil=True)
+    def pid_chunk(args, k, k_stop, state):
+        stamp  # noqa: B018
+        return _chunk(_pid_step, args, k, k_stop, state)
+
+    @njit(cache=True, nogil=True)
+    def smc_chunk(args, k, k_stop, state):
+        stamp  # noqa: B018
+        return _chunk(_smc_step, args, k, k_stop, state)
+
+    return {_pismc_step: pismc_chunk, _pid_step: pid_chunk, _smc_step: smc_chunk}
 
 
 #: The loop compiled and cached for each built-in controller kernel.
-_CACHED: dict[Any, Callable[..., tuple[int, int]]] = {
-    _pismc_step: _pismc_chunk, _pid_step: _pid_chunk, _smc_step: _smc_chunk}
+_CACHED: dict[Any, Callable[..., tuple[int, int]]] = _cached_chunks(_source_stamp())
 
 
 class LaneRollout:

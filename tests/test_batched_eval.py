@@ -15,6 +15,7 @@ from numba import njit
 
 from pam_gym import controllers, kernel
 from pam_gym.controllers.base import BaseBatchController, NonFiniteCommandError, gain
+from pam_gym.controllers.pismc import _pismc_step
 from pam_gym.errors import SimulationError
 from pam_gym.eval import batched, rollout
 from pam_gym.eval.experiments import get_experiment as get
@@ -403,10 +404,12 @@ def test_the_classical_controllers_run_in_the_compiled_loop(name) -> None:
 def test_the_compiled_loop_gives_mixed_experiments_in_one_batch_their_scalar_traces(
         no_python_steps) -> None:
     # three controllers, each on three experiments of different lengths (rigs stop at
-    # their own length, through several noise-block refills) and four plants and labs
+    # their own length, through several noise-block refills) and five plants and labs,
+    # one of them at fidelity "rig" (its own integrator and state in the same kernel)
     exps = ("step", "sine_1hz", "poly7")
-    rigs = tuple(batched.Rig(get(e), SEEDS[i], RIG_PLANTS[i], resolve_fidelity(RIG_LABS[i]))
-                 for e in exps for i in range(4))
+    labs = [resolve_fidelity(lab) for lab in [*RIG_LABS, "rig"]]
+    rigs = tuple(batched.Rig(get(e), [*SEEDS, 5][i], [*RIG_PLANTS, preset()][i], labs[i])
+                 for e in exps for i in range(5))
     jobs = [batched.Job(name, rigs) for name in ("pismc", "smc", "pid")]
     got = batched.run_jobs(jobs, batch_size=64)  # one vector env
     for job, outcomes in zip(jobs, got, strict=True):
@@ -465,7 +468,7 @@ def test_ctrl_c_in_the_compiled_loop_keeps_the_batches_that_finished(monkeypatch
     original = rollout.LaneRollout.advance
 
     def advance(self, steps=None):
-        if self._run is rollout._pismc_chunk and self.k > 1000:
+        if self._run is rollout._CACHED[_pismc_step] and self.k > 1000:
             raise KeyboardInterrupt
         return original(self, steps)
 
