@@ -13,6 +13,7 @@
 - :mod:`pam_gym.eval.runner`: the loop (``run_episode`` -> ``Trace``; ``run_episodes``
   -> one Trace per rig)
 - :mod:`pam_gym.eval.batched`: the batched engine (many rigs in one native vector env)
+- :mod:`pam_gym.eval.rollout`: its compiled loop, for controllers with a compiled step
 - :mod:`pam_gym.eval.suite`: every controller x experiment x seed (``run_suite``, ``evaluate``)
   and the scoring (``score``, ``summarize``)
 - :mod:`pam_gym.eval.plots`: Figures 3-8; :mod:`pam_gym.eval.report`: tables, report.md, results.csv
