@@ -86,6 +86,7 @@ plugins:
 nav:
   - Home: index.md
   - The model: model.md
+  - "Calibration (pam-calibrate)": calibration.md
   - "PAM-Track-v0": env.md
   - Controllers: controllers.md
   - "Evaluation (pam-eval)": evaluation.md
@@ -98,6 +99,7 @@ nav:
       - "pam-eval: seven controllers": results/report.md
       - "Robustness: 200 plants": robustness/report.md
       - "Sweep: viscous damping": sweep_damping/report.md
+      - "Calibration: the rig tier": calibration/rig/residuals.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md

@@ -58,9 +58,9 @@ import pandas as pd
 
 from pam_gym.eval.paper import PAPER_STEP, TABLE4
 
-__all__ = ["DEFAULT_FREE", "DEFAULT_SEEDS", "DEFAULT_TRIALS", "FAILED_J", "SPACE", "TARGETS",
-           "NEAR_BEST", "Calibration", "Quantity", "Target", "calibrate", "candidate_setup", "main",
-           "objective", "residuals"]
+__all__ = ["DEFAULT_FREE", "DEFAULT_SEEDS", "DEFAULT_TRIALS", "FAILED_J", "NEAR_BEST",
+           "SPACE", "TARGETS", "Calibration", "Quantity", "Target", "calibrate",
+           "candidate_setup", "main", "near_best_ranges", "objective", "residuals"]
 
 DEFAULT_TRIALS = 300
 """Trials of the default budget."""
@@ -291,6 +291,22 @@ def residuals(shipped: Mapping[str, float], calibrated: Mapping[str, float],
     return pd.DataFrame(rows)
 
 
+def near_best_ranges(trials: pd.DataFrame) -> pd.DataFrame:
+    """Over the trials near the best (J <= :data:`NEAR_BEST` x the best J): the range of
+    every searched quantity (its ``params_<name>`` column), one row each, with the
+    number of such trials. A wide range means the targets do not pin the quantity."""
+    done = trials[np.isfinite(trials["value"].to_numpy(float))]
+    near = done[done["value"] <= NEAR_BEST * done["value"].min()]
+    units = {q.name: q.unit for q in SPACE}
+    rows = []
+    for col in [c for c in trials.columns if c.startswith("params_")]:
+        name = col[len("params_"):]
+        rows.append({"quantity": name, "unit": units.get(name, ""),
+                     "near_best_min": float(near[col].min()),
+                     "near_best_max": float(near[col].max()), "trials": len(near)})
+    return pd.DataFrame(rows)
+
+
 @dataclass(frozen=True)
 class Calibration:
     """What :func:`calibrate` found.
@@ -435,7 +451,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "shipped values")
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for calibration.json, residuals.csv/.md, trials.csv")
+    parser.add_argument("--summarize", type=Path, default=None, metavar="DIR",
+                        help="run nothing: print the range of every searched quantity "
+                             "over the near-best trials of DIR/trials.csv")
     args = parser.parse_args(argv)
+    if args.summarize is not None:
+        path = args.summarize / "trials.csv"
+        if not path.is_file():
+            parser.error(f"--summarize {str(args.summarize)!r}: no trials.csv there; pass "
+                         "a folder pam-calibrate --out wrote")
+        table = near_best_ranges(pd.read_csv(path))
+        print(f"{path}: the searched quantities over the trials with J <= "
+              f"{NEAR_BEST:g} x the best")
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        return 0
     if args.fidelity == "lab":
         from pam_gym.eval.calibration import main as lab_main
 

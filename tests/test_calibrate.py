@@ -93,6 +93,22 @@ def test_the_residuals_give_each_ratios_range_over_the_trials_near_the_best() ->
     assert "near_best_ratio_min" not in cal.residuals(fig, fig).columns
 
 
+def test_summarize_prints_each_quantitys_range_over_the_near_best_trials(tmp_path, capsys
+                                                                         ) -> None:
+    import pandas as pd
+
+    pd.DataFrame({"value": [0.01, 0.02, 0.5], "params_c": [0.4, 0.6, 2.0],
+                  "params_k": [9.0, 8.0, 5.0]}).to_csv(tmp_path / "trials.csv", index=False)
+    table = cal.near_best_ranges(pd.read_csv(tmp_path / "trials.csv")).set_index("quantity")
+    assert table.loc["c", ["near_best_min", "near_best_max"]].tolist() == [0.4, 0.6]
+    assert table.loc["k", "unit"] == "N/mm" and table.loc["k", "trials"] == 2
+    assert cal.main(["--summarize", str(tmp_path)]) == 0
+    assert "near_best_max" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        cal.main(["--summarize", str(tmp_path / "nowhere")])
+    assert stop.value.code == 2
+
+
 def test_by_default_only_the_plants_mechanics_and_valve_are_searched() -> None:
     assert cal.DEFAULT_FREE == ("c", "k", "mu", "Cf")
 
