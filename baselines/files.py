@@ -38,6 +38,11 @@ refused too (a ``ValueError`` naming both), so a model always runs at the rate a
 the observations it was trained with. The algorithm is read from the zip itself (the
 module of its saved policy class), so a SAC zip cannot be loaded as TD3.
 
+Whether the training env's observation had the error integral (``env_kwargs``
+``error_integral: true``, :mod:`pam_gym.observation`) is read from the same card or
+config (:attr:`PolicyFiles.error_integral`), so the policy controller rebuilds the
+observation the agent was trained on; a bare zip's observation shape tells it.
+
 The naming functions here (:func:`stats_path_for`, :func:`interrupted_checkpoint`) are
 the ones ``pam-train`` saves with, so whatever it writes this module finds.
 """
@@ -64,6 +69,10 @@ __all__ = [
     "MODEL_CARD",
     "VECNORMALIZE",
     "PolicyFiles",
+    "SEED_FOLDER",
+    "seed_label",
+    "shipped_seed_folder",
+    "shipped_seeds",
     "checkpoint_steps",
     "find_policy_files",
     "interrupted_checkpoint",
@@ -96,11 +105,16 @@ class PolicyFiles:
     :param policy_hz: the agent's control rate, Hz.
     :param layout: ``pam-train``, ``rl-zoo3`` or ``zip`` (nothing known beside it).
     :param card: the pam-train model card, or {}.
+    :param error_integral: whether its training env's observation had the error integral
+        (``env_kwargs`` ``error_integral``), or None if nothing beside the zip says (then
+        the model's observation shape tells, :mod:`pam_gym.baselines.policy`).
     """
 
     def __init__(self, model: Path, vecnormalize: Path | None, algo: str | None,
                  policy_hz: float, layout: str = "zip",
-                 card: dict[str, Any] | None = None) -> None:
+                 card: dict[str, Any] | None = None,
+                 error_integral: bool | None = None) -> None:
+        self.error_integral = error_integral
         self.model = model
         self.vecnormalize = vecnormalize
         self.algo = algo
@@ -112,6 +126,48 @@ class PolicyFiles:
         return (f"PolicyFiles(model={str(self.model)!r}, vecnormalize="
                 f"{str(self.vecnormalize) if self.vecnormalize else None!r}, "
                 f"algo={self.algo!r}, policy_hz={self.policy_hz:g}, layout={self.layout!r})")
+
+
+# --- shipped seeds --------------------------------------------------------------------
+#: A shipped training seed's folder inside ``baselines/policies/<algo>/``: ``seed_<s>``.
+SEED_FOLDER = "seed_{seed}"
+_SEED_DIR = re.compile(r"seed_(0|[1-9][0-9]*)")
+
+
+def shipped_seeds(algo: str, root: Path | None = None) -> list[int]:
+    """The training seeds shipped for ``algo``, ascending: the folders
+    ``baselines/policies/<algo>/seed_<s>/`` that hold a ``model.zip`` (none: [], the
+    algorithm ships one agent in ``baselines/policies/<algo>/`` itself).
+
+    :param root: the policies folder (default :data:`pam_gym.baselines.POLICIES_DIR`).
+    """
+    from pam_gym.baselines import POLICIES_DIR
+
+    folder = (POLICIES_DIR if root is None else Path(root)) / algo
+    if not folder.is_dir():
+        return []
+    return sorted(int(m.group(1)) for d in folder.iterdir()
+                  if (m := _SEED_DIR.fullmatch(d.name)) and (d / FINAL_MODEL).is_file())
+
+
+def shipped_seed_folder(algo: str, seed: int, root: Path | None = None) -> Path:
+    """The folder of shipped seed ``seed`` of ``algo`` (``.../<algo>/seed_<s>/``).
+
+    :raises ValueError: that seed is not shipped (the message lists the shipped ones).
+    """
+    from pam_gym.baselines import POLICIES_DIR
+
+    seeds = shipped_seeds(algo, root)
+    if seed not in seeds:
+        have = (f"the shipped seeds are {', '.join(map(str, seeds))}" if seeds
+                else f"{algo} ships no seed folders, only its one agent (use {algo!r})")
+        raise ValueError(f"{seed_label(algo, seed)!r}: no shipped seed {seed} of {algo}; {have}")
+    return (POLICIES_DIR if root is None else Path(root)) / algo / SEED_FOLDER.format(seed=seed)
+
+
+def seed_label(algo: str, seed: int) -> str:
+    """The label a shipped seed is scored under: ``ppo@3``."""
+    return f"{algo}@{seed}"
 
 
 # --- naming ---------------------------------------------------------------------------
@@ -237,10 +293,24 @@ class _Evidence:
 
     def __init__(self, layout: str, source: str, policy_hz: float | None,
                  norm_obs: bool | None, stats: Path | None, algo: str | None = None,
-                 card: dict[str, Any] | None = None) -> None:
+                 card: dict[str, Any] | None = None,
+                 env_kwargs: dict[str, Any] | None = None) -> None:
         self.layout, self.source = layout, source
+        self.error_integral = (None if env_kwargs is None
+                               else _error_integral_of(env_kwargs, source))
         self.policy_hz, self.norm_obs, self.stats = policy_hz, norm_obs, stats
         self.algo, self.card = algo, card or {}
+
+
+def _error_integral_of(env_kwargs: Any, source: str) -> bool:
+    """``env_kwargs["error_integral"]`` of a training env (False when absent)."""
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"{source!r}: env_kwargs = {env_kwargs!r} is not a mapping")
+    value = env_kwargs.get("error_integral", False)
+    if not isinstance(value, bool):
+        raise ValueError(f"{source!r}: env_kwargs.error_integral = {value!r} must be true or "
+                         "false")
+    return value
 
 
 def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
@@ -258,7 +328,8 @@ def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
             hz = card.get("policy_hz")
             norm = _norm_obs(card.get("normalize"), str(card_path))
             return _Evidence("pam-train", str(card_path), None if hz is None else float(hz),
-                             norm, stats, str(card.get("algorithm", "")).lower() or None, card)
+                             norm, stats, str(card.get("algorithm", "")).lower() or None, card,
+                             card.get("env_kwargs") or {})
     for folder in folders:
         cfg_path = folder / CONFIG
         if cfg_path.is_file():  # a pam-train run still training: its copy of the config
@@ -273,7 +344,7 @@ def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
                 raise ValueError(str(err)) from None
             return _Evidence("pam-train", str(cfg_path), cfg.policy_hz,
                              cfg.normalize is not None and cfg.normalize.get("norm_obs", True),
-                             stats)
+                             stats, env_kwargs=cfg.env_kwargs)
     return None
 
 
@@ -299,7 +370,8 @@ def _zoo_evidence(zip_path: Path) -> _Evidence | None:
         stats = own
     algo = str(args.get("algo", "")).lower() or None
     source = str(params / CONFIG) if (params / CONFIG).is_file() else str(params / "args.yml")
-    return _Evidence("rl-zoo3", source, policy_hz_of(env_kwargs), norm, stats, algo)
+    return _Evidence("rl-zoo3", source, policy_hz_of(env_kwargs), norm, stats, algo,
+                     env_kwargs=env_kwargs)
 
 
 def _model_zip(path: Path) -> Path:
@@ -414,4 +486,4 @@ def find_policy_files(model_path: str | Path, policy_hz: float | None = None,
                              "(pam-eval: --vecnormalize)")
         if not stats.is_file():
             raise FileNotFoundError(f"vecnormalize {str(stats)!r} does not exist")
-    return PolicyFiles(zip_path, stats, algo, hz, ev.layout, ev.card)
+    return PolicyFiles(zip_path, stats, algo, hz, ev.layout, ev.card, ev.error_integral)

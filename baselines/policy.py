@@ -16,6 +16,10 @@ x_ref .. j_ref  the current observation's: the reference at the same time t_k
 error_meas      the current observation's (x_meas - x_ref)
 v_meas          (x_meas(t_k) - x_meas(t_{k-N})) / (N dt_s), scaled and clipped; 0 at j = 0
 u_prev          the policy's own previous action (0 at j = 0)
+error_integral  only for an agent trained with ``error_integral=True``: the controller's
+                own running sum ``I_j = I_{j-1} + e_j N dt_s`` of the current
+                observation's error_meas ``e_j`` (``I_0 = 0``), clamped to +-10 mm s and
+                scaled by 0.1 mm s as the env does (:mod:`pam_gym.observation`)
 ==============  =========================================================================
 
 so the policy sees its training distribution. At ideal fidelity the rebuilt observations
@@ -64,12 +68,17 @@ from pam_gym.controllers.base import (
 from pam_gym.controllers.filters import check_batch_size
 from pam_gym.extras import require_extra
 from pam_gym.observation import (
+    ERROR_INTEGRAL_LIMIT,
+    ERROR_INTEGRAL_SCALE,
     OBS_BOUNDS,
+    OBS_ERROR_INTEGRAL,
+    OBS_ERROR_MEAS,
     OBS_SCALES,
     OBS_SIZE,
     OBS_U_PREV,
     OBS_V_MEAS,
     OBS_X_MEAS,
+    observation_size,
 )
 
 __all__ = [
@@ -126,9 +135,16 @@ class PolicyController:
         self.policy_hz = self.files.policy_hz
         self.deterministic = bool(deterministic)
         self.model = _load_model(algo, self.files.model)
+        #: whether the agent sees the error integral (a tenth field it rebuilds itself)
+        self.error_integral = _error_integral(self.model, self.files)
+        self._obs_size = observation_size(self.error_integral)
         #: the compiled deterministic actor, or None (then ``model.predict`` row by row)
         self.actor = compile_actor(self.model) if self.deterministic else None
         self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize)
+        if self.obs_rms is not None and np.shape(self.obs_rms.mean) != (self._obs_size,):
+            raise ValueError(f"the statistics {str(self.files.vecnormalize)!r} are for "
+                             f"observations of shape {np.shape(self.obs_rms.mean)}, the model "
+                             f"{str(self.files.model)!r} for ({self._obs_size},)")
         self._std = (None if self.obs_rms is None
                      else np.sqrt(self.obs_rms.var + self._eps))
         self.dt_s: float | None = None
@@ -174,7 +190,8 @@ class PolicyController:
         self.decisions = 0
         self._x_last = np.zeros(n)
         self._action = np.zeros((n, 1), np.float32)
-        self.policy_obs = np.zeros((n, OBS_SIZE), np.float32)
+        self._integral = np.zeros(n)
+        self.policy_obs = np.zeros((n, self._obs_size), np.float32)
 
     def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
               action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
@@ -205,11 +222,19 @@ class PolicyController:
         if self._k % self.decimation == 0:
             obs = obs.astype(np.float32, copy=False)
             x = obs[:, OBS_X_MEAS].astype(np.float64) * OBS_SCALES[OBS_X_MEAS]
-            p_obs = obs.copy()
+            p_obs = np.zeros((self.n, self._obs_size), np.float32)
+            p_obs[:, :OBS_SIZE] = obs
+            period = self.decimation * self.dt_s
             if self.decisions == 0:
                 v = np.zeros(self.n)
+                self._integral = np.zeros(self.n)
             else:
-                v = (x - self._x_last) / (self.decimation * self.dt_s) / OBS_SCALES[OBS_V_MEAS]
+                v = (x - self._x_last) / period / OBS_SCALES[OBS_V_MEAS]
+                e = obs[:, OBS_ERROR_MEAS].astype(np.float64) * OBS_SCALES[OBS_ERROR_MEAS]
+                self._integral = np.clip(self._integral + e * period, -ERROR_INTEGRAL_LIMIT,
+                                         ERROR_INTEGRAL_LIMIT)
+            if self.error_integral:
+                p_obs[:, OBS_ERROR_INTEGRAL] = self._integral / ERROR_INTEGRAL_SCALE
             bound = OBS_BOUNDS[OBS_V_MEAS]
             p_obs[:, OBS_V_MEAS] = np.clip(v, -bound, bound)
             p_obs[:, OBS_U_PREV] = self._action[:, 0]
@@ -265,10 +290,24 @@ def _load_model(algo: str, path: Path) -> Any:
         raise ValueError(f"cannot load {str(path)!r} as a {algo.upper()} model: "
                          f"{type(err).__name__}: {' '.join(str(err).split())}") from None
     shape = getattr(model.observation_space, "shape", None)
-    if shape != (OBS_SIZE,):
+    if shape not in ((OBS_SIZE,), (observation_size(True),)):
         raise ValueError(f"{str(path)!r} was trained on observations of shape {shape}; "
-                         f"PAM-Track-v0 gives ({OBS_SIZE},)")
+                         f"PAM-Track-v0 gives ({OBS_SIZE},), or ({observation_size(True)},) "
+                         "with error_integral=True")
     return model
+
+
+def _error_integral(model: Any, files: Any) -> bool:
+    """Whether the model sees the error integral: its observation shape, checked against
+    what its files say (:attr:`pam_gym.baselines.files.PolicyFiles.error_integral`)."""
+    has = model.observation_space.shape == (observation_size(True),)
+    if files.error_integral is not None and files.error_integral != has:
+        said = "with" if files.error_integral else "without"
+        raise ValueError(f"{str(files.model)!r} takes observations of shape "
+                         f"{model.observation_space.shape}, but its files say it was trained "
+                         f"{said} error_integral; the zip and its model card or config do not "
+                         "belong together")
+    return has
 
 
 def _load_stats(path: Path | None) -> tuple[Any, float, float]:
@@ -286,9 +325,10 @@ def _load_stats(path: Path | None) -> tuple[Any, float, float]:
                          "statistics")
     if not getattr(vn, "norm_obs", False):
         return None, math.inf, 0.0
-    if np.shape(vn.obs_rms.mean) != (OBS_SIZE,):
+    if np.shape(vn.obs_rms.mean) not in ((OBS_SIZE,), (observation_size(True),)):
         raise ValueError(f"the statistics {str(path)!r} are for observations of shape "
-                         f"{np.shape(vn.obs_rms.mean)}; PAM-Track-v0 gives ({OBS_SIZE},)")
+                         f"{np.shape(vn.obs_rms.mean)}; PAM-Track-v0 gives ({OBS_SIZE},), "
+                         f"or ({observation_size(True)},) with error_integral=True")
     return vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
 
 

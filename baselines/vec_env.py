@@ -62,7 +62,6 @@ from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
 
 from pam_gym.episode import draw_episode  # noqa: E402
 from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batch  # noqa: E402
-from pam_gym.observation import OBS_SIZE  # noqa: E402
 from pam_gym.vector_env import PAMTrackVectorEnv  # noqa: E402
 
 __all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env", "pin_torch_threads"]
@@ -97,8 +96,8 @@ class _SameStepVectorEnv(PAMTrackVectorEnv):
         """Reset every env that ended on the last step.
 
         :return: ``(idx, obs, info)``: the envs reset (int array), their first
-            observations (len(idx), 9) float32 and their reset ``info`` (arrays of
-            len(idx), SI units).
+            observations (len(idx), 9) float32 ((len(idx), 10) with the error integral)
+            and their reset ``info`` (arrays of len(idx), SI units).
         """
         idx = np.flatnonzero(self._done)
         for i in idx:
@@ -106,7 +105,7 @@ class _SameStepVectorEnv(PAMTrackVectorEnv):
                                           self._rngs[i], self._noise[i]))
         m = idx.size
         sims = self._sims[idx]
-        obs = np.empty((m, OBS_SIZE), dtype=np.float32)
+        obs = np.empty((m, self.single_observation_space.shape[0]), dtype=np.float32)
         out = np.empty((len(REPORT_SLOTS), m))
         done = np.ones(m, dtype=bool)  # on entry: reset these
         step_batch(sims, self._params[idx], self._breaks[idx], self._coefs[idx],

@@ -39,10 +39,10 @@ from pam_gym.kernel import (
     step_one,
 )
 from pam_gym.lab import LabConfig
-from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, OBS_BOUNDS, OBS_SIZE
+from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, observation_bounds
 from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
-from pam_gym.references import Reference
+from pam_gym.references import DEFAULT_MAX_REST_S, Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
 from pam_gym.settings import resolve_reference_spec, resolve_settings
 
@@ -88,7 +88,8 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    An ``ndarray`` of shape ``(9,)``, float32: what the rig measures and what the
+    An ``ndarray`` of shape ``(9,)`` (``(10,)`` with ``error_integral=True``, its last
+    row below), float32: what the rig measures and what the
     controller knows, each divided by a fixed scale and clipped to the bounds
     (``pam_gym.observation.decode`` turns it back into SI units). At step k it holds
     the sensors' readings at ``t_k = k / control_hz`` and the reference at ``t_k``, so an
@@ -105,6 +106,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     | 6   | error_meas  | x_meas - x_ref                                    | 1 mm    | -100 | 100 |
     | 7   | v_meas      | (x_meas - prev. x_meas) / period; 0 at reset      | 0.1 m/s | -100 | 100 |
     | 8   | u_prev      | the previous action (0 at reset)                  | 1       | -1   | 1   |
+    | 9   | error_integral | option error_integral: sum of error x period | 0.1 mm s | -100 | 100 |
 
     Under ``fidelity="ideal"`` the measurements are the true state exactly.
 
@@ -175,6 +177,14 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
       50 fps: at 1 kHz a video runs 20x slower than the rig.
     - ``reward_weights``: (w_u, w_du) of the reward, each >= 0.
     - ``random_duration_s``: length of random references, s (default 10).
+    - ``error_integral``: False (default) or True: the observation gets a tenth field,
+      the running sum of the measured error times the control period since the reset
+      (scale 0.1 mm s, the sum clamped to +-10 mm s: ``pam_gym.observation``), the integral
+      action that lets a policy hold a position over a long rest. Off, the observation is
+      the nine fields above bit for bit.
+    - ``random_max_rest_s``: longest rest of the random ``moves`` references, s (>= 0.2,
+      default 3; ``pam_gym.references.random_reference``). 10 gives rests as long as the
+      paper's ``poly7_rest``; with ``random_duration_s`` above 10 they fit in an episode.
 
     Reset options: ``reset(options={"reference": id_or_Reference})`` switches the
     reference; the new one is kept for later resets. ``options`` must be None or a dict
@@ -211,9 +221,12 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         reward_weights: tuple[float, float] = DEFAULT_REWARD_WEIGHTS,
         random_duration_s: float = 10.0,
+        error_integral: bool = False,
+        random_max_rest_s: float = DEFAULT_MAX_REST_S,
     ) -> None:
         self._settings = resolve_settings(
-            fidelity, params, control_hz, randomize, reward_weights, random_duration_s
+            fidelity, params, control_hz, randomize, reward_weights, random_duration_s,
+            error_integral, random_max_rest_s,
         )
         self._ref_spec = resolve_reference_spec(reference, self._settings.control_hz)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -223,7 +236,8 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.observation_space = spaces.Box(-OBS_BOUNDS, OBS_BOUNDS, (OBS_SIZE,), np.float32)
+        bounds = observation_bounds(self._settings.error_integral)
+        self.observation_space = spaces.Box(-bounds, bounds, bounds.shape, np.float32)
 
         #: The current episode's reference, plant and lab (set at reset).
         self.reference: Reference | None = None
@@ -236,7 +250,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         self._coefs = np.zeros((1, 8))
         self._sines = np.zeros((0, 3))
         self._noise = np.zeros((NOISE_BLOCK, 2))
-        self._obs = np.zeros(OBS_SIZE, np.float32)
+        self._obs = np.zeros(bounds.shape, np.float32)
         self._has_noise = False
         # True whenever the next step must first leave the fast path: before the first
         # reset, after an error, and when the noise block needs a refill.

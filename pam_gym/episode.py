@@ -72,7 +72,8 @@ def draw_episode(
     if isinstance(reference_spec, Reference):
         reference = reference_spec
     else:
-        reference = random_reference(rng, settings.random_duration_s)
+        reference = random_reference(rng, settings.random_duration_s,
+                                     settings.random_max_rest_s)
     has_noise = lab.position_noise_m > 0.0 or lab.pressure_noise_pa > 0.0
     fill_noise(rng, noise, has_noise)
     n_steps = round(reference.duration_s * settings.control_hz)

@@ -63,6 +63,8 @@ SPOOL_STATE           the rig's spool (its lag's state; U_SPOOL: what the flow  
                       sees, phi times the spool LINE_STAGES stage steps earlier)
 RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)   SI
 RING ...              the line's delay ring: the spool at every stage time      V
+ERR_INT               the running sum of the measured error (the optional       m s
+                      observation field ``error_integral``), 0 at the reset
 ====================  ========================================================  ========
 
 What an env reports after a reset or a step is read from these slots in one place:
@@ -91,7 +93,12 @@ from pam_gym._rig_index import N_Q, Q_FRIC, Q_FRIC_FC, Q_HYST, Q_LATENCY, Q_LINE
 from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
-from pam_gym.observation import fill_observation, reward
+from pam_gym.observation import (
+    error_integral_step,
+    fill_error_integral,
+    fill_observation,
+    reward,
+)
 from pam_gym.references import evaluate_segment, find_segment, next_segment
 from pam_gym.rig import DELAY_RING_SLOTS, RigConfig, line_delay_stages, rig_substeps
 from pam_gym.rig_dynamics import hysteresis_bound, rig_derivative
@@ -135,7 +142,8 @@ F_H1, F_H2, F_H3, F_H4, F_FRIC = range(35, 40)
 LINE_STAGES, RING_POS, SPOOL_STATE = 40, 41, 42
 RIG_Q = 43  # N_Q slots
 RING = RIG_Q + N_Q  # DELAY_RING_SLOTS slots
-N_SIM = RING + DELAY_RING_SLOTS
+ERR_INT = RING + DELAY_RING_SLOTS
+N_SIM = ERR_INT + 1
 
 #: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
 #: of 1, 2, 4 and 8, 4 was the fastest on the project's machine.
@@ -279,7 +287,7 @@ def reset_one(sim, p, breaks, coefs, sines, noise, obs):
     :param sim: the env's vector (N_SIM,), configured by :func:`configure`.
     :param p: packed plant parameters. :param breaks, coefs, sines: the reference.
     :param noise: (NOISE_BLOCK, 2) standard normals, freshly drawn.
-    :param obs: (9,) float32 observation, written.
+    :param obs: (9,) float32 observation ((10,) with the error integral), written.
     """
     _reset(sim, p, breaks, coefs, sines, noise, obs)
 
@@ -295,7 +303,7 @@ def step_one(sim, p, breaks, coefs, sines, noise, obs, action):
     :param p: packed plant parameters (PAMParams.as_array()).
     :param breaks, coefs, sines: the reference (pam_gym.references layout).
     :param noise: (NOISE_BLOCK, 2) standard normals; row NOISE_I is used.
-    :param obs: (9,) float32 observation at t_{k+1}, written.
+    :param obs: (9,) float32 observation at t_{k+1} ((10,) with the error integral), written.
     :param action: the raw action, in [-1, 1] after clipping (dimensionless).
     :return: OR of TERMINATED, TRUNCATED, NOISE_EXHAUSTED, BAD_ACTION, NONFINITE.
     """
@@ -330,7 +338,7 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
     :param breaks: (n, B) padded breaks. :param coefs: (n, K, 8) padded coefficients.
     :param sines: (n, S, 3) padded sine terms. :param sizes: (n, 3) int64 rows used of
         breaks, coefs and sines.
-    :param noise: (n, NOISE_BLOCK, 2) noise blocks. :param obs: (n, 9) float32, written.
+    :param noise: (n, NOISE_BLOCK, 2) noise blocks. :param obs: (n, 9) or (n, 10) float32, written.
     :param actions: (n,) float64 actions. :param done: (n,) bool; on entry the envs to
         reset, on exit whether each env terminated or truncated.
     :param out: (len(REPORT_SLOTS), n) float64, written: row r is slot REPORT_SLOTS[r]
@@ -396,7 +404,9 @@ def _reset(sim, p, breaks, coefs, sines, noise, obs):
         sim[SPOOL_STATE] = 0.0
         for i in range(DELAY_RING_SLOTS):
             sim[RING + i] = 0.0
+    sim[ERR_INT] = 0.0
     fill_observation(obs, xm, pm, xr, vr, ar, jr, 0.0, 0.0)
+    fill_error_integral(obs, 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -622,6 +632,7 @@ def _end_step(sim, p, breaks, coefs, sines, noise, obs, action):
     xm = measure(x, sim[POS_STD], sim[POS_Q], noise[i, 0])
     pm = measure(pressure - p[PATM], sim[PR_STD], sim[PR_Q], noise[i, 1])
     vm = (xm - sim[X_MEAS_PREV]) / sim[DT]  # backward difference of the measurement
+    e_int = error_integral_step(sim[ERR_INT], xm - xr, sim[DT])
     rew = reward(x, xr, a, sim[ACTION_PREV], sim[W_U], sim[W_DU])
     status = 0
     if x < X_MIN_M or x > X_MAX_M:
@@ -639,7 +650,9 @@ def _end_step(sim, p, breaks, coefs, sines, noise, obs, action):
     sim[REWARD] = rew
     sim[ACTION_PREV] = a
     sim[X_REF] = xr
+    sim[ERR_INT] = e_int
     fill_observation(obs, xm, pm, xr, vr, ar, jr, vm, a)
+    fill_error_integral(obs, e_int)
     return status
 
 

@@ -18,7 +18,19 @@ index  name            quantity                                             scal
 6      error_meas      x_meas - x_ref                                       1 mm       +-100
 7      v_meas          (x_meas - previous x_meas) / control period          0.1 m/s    +-100
 8      u_prev          the previous action (the command now on the valve)   1          +-1
+9      error_integral  only with ``error_integral=True``: the running sum   0.1 mm s   +-100
+                       of error_meas * control period since the reset
 =====  ==============  ===================================================  =========  ======
+
+The optional field ``error_integral`` (``gym.make("PAM-Track-v0", error_integral=True)``,
+observation shape (10,)) is the controller's own integral of the MEASURED error,
+``I_k = sum_{i=1..k} (x_meas,i - x_ref,i) * dt`` in m s (``I_0 = 0`` at the reset,
+``dt = 1 / control_hz``), the integral action a classical PI controller keeps. It lets a
+policy hold a position over a long rest against a steady bias. It is scaled by 0.1 mm s
+(so a 0.1 mm offset held for 1 s reads 1) and the sum itself is clamped to +-10 mm s
+(the bound; anti-windup: the sum never runs on beyond what the observation can show, so it
+comes back as soon as the error changes sign). Without the option the observation is the
+nine fields above, exactly as before.
 
 Reward (per step, dimensionless): ``r = -|x - x_D| / 1 mm - w_u a^2 - w_du (a - a_prev)^2``
 with the TRUE contraction ``x``, action ``a`` in [-1, 1], default ``w_u = 0.01`` and
@@ -47,9 +59,18 @@ __all__ = [
     "OBS_ERROR_MEAS",
     "OBS_V_MEAS",
     "OBS_U_PREV",
+    "OBS_ERROR_INTEGRAL",
+    "ERROR_INTEGRAL_FIELD",
+    "ERROR_INTEGRAL_SCALE",
+    "ERROR_INTEGRAL_LIMIT",
+    "observation_fields",
+    "observation_size",
+    "observation_bounds",
+    "error_integral_step",
     "Measurement",
     "decode",
     "fill_observation",
+    "fill_error_integral",
     "reward",
     "DEFAULT_REWARD_WEIGHTS",
 ]
@@ -87,6 +108,32 @@ OBS_ERROR_MEAS = OBS_INDEX["error_meas"]
 OBS_V_MEAS = OBS_INDEX["v_meas"]
 OBS_U_PREV = OBS_INDEX["u_prev"]
 
+#: The optional tenth field (name, scale in SI, unit, bound): the integral of the measured
+#: error, m s (module docs), present only with ``error_integral=True``.
+ERROR_INTEGRAL_FIELD: tuple[str, float, str, float] = ("error_integral", 1e-4, "m s", 100.0)
+#: Its index in an observation that has it (after the nine fields of :data:`OBS_FIELDS`).
+OBS_ERROR_INTEGRAL = OBS_SIZE
+#: Its scale, m s (0.1 mm s).
+ERROR_INTEGRAL_SCALE = ERROR_INTEGRAL_FIELD[1]
+#: The clamp of the running sum itself, m s (the bound times the scale: 10 mm s).
+ERROR_INTEGRAL_LIMIT = ERROR_INTEGRAL_FIELD[3] * ERROR_INTEGRAL_FIELD[1]
+
+
+def observation_fields(error_integral: bool = False) -> tuple[tuple[str, float, str, float], ...]:
+    """The fields of an observation, in order: :data:`OBS_FIELDS`, plus
+    :data:`ERROR_INTEGRAL_FIELD` with ``error_integral``."""
+    return (*OBS_FIELDS, ERROR_INTEGRAL_FIELD) if error_integral else OBS_FIELDS
+
+
+def observation_size(error_integral: bool = False) -> int:
+    """Length of an observation: 9, or 10 with ``error_integral``."""
+    return OBS_SIZE + 1 if error_integral else OBS_SIZE
+
+
+def observation_bounds(error_integral: bool = False) -> np.ndarray:
+    """Bounds of the scaled fields (float32): the observation space is [-b, b]."""
+    return np.array([f[3] for f in observation_fields(error_integral)], dtype=np.float32)
+
 DEFAULT_REWARD_WEIGHTS: tuple[float, float] = (0.01, 0.05)
 _ERR_SCALE = 1e-3  # m, the reward's error unit
 
@@ -108,9 +155,14 @@ class Measurement(NamedTuple):
 def decode(obs: np.ndarray) -> Measurement:
     """One observation (shape (9,)) -> :class:`Measurement` in SI units.
 
-    For a batch (shape (n, 9)) each field is an array of shape (n,).
+    For a batch (shape (n, 9)) each field is an array of shape (n,). An observation with
+    the error integral (shape (10,) or (n, 10)) decodes its nine fields; the integral is
+    ``obs[..., OBS_ERROR_INTEGRAL] * ERROR_INTEGRAL_SCALE`` in m s.
     """
-    si = np.asarray(obs, dtype=np.float64) * OBS_SCALES
+    arr = np.asarray(obs, dtype=np.float64)
+    if arr.shape[-1:] == (OBS_SIZE + 1,):
+        arr = arr[..., :OBS_SIZE]
+    si = arr * OBS_SCALES
     if si.ndim == 1:
         return Measurement(*(float(v) for v in si))
     return Measurement(*si.T)
@@ -139,6 +191,33 @@ def fill_observation(out, x_meas, p_meas_gauge, x_ref, v_ref, a_ref, j_ref, v_me
             out[i] = b
         elif out[i] < -b:
             out[i] = -b
+
+
+@njit(cache=True, inline="always")
+def error_integral_step(integral, error, dt):
+    """The running sum of the measured error after one more period, m s: ``integral +
+    error * dt`` clamped to +-:data:`ERROR_INTEGRAL_LIMIT` (anti-windup, module docs).
+
+    :param integral: the sum so far, m s. :param error: x_meas - x_ref, m.
+    :param dt: the control period, s.
+    """
+    i = integral + error * dt
+    if i > ERROR_INTEGRAL_LIMIT:
+        return ERROR_INTEGRAL_LIMIT
+    if i < -ERROR_INTEGRAL_LIMIT:
+        return -ERROR_INTEGRAL_LIMIT
+    return i
+
+
+@njit(cache=True, inline="always")
+def fill_error_integral(out, integral):
+    """Write the scaled error integral into ``out[9]`` if the observation has that field
+    (length 10); an observation of the nine default fields is left as it is.
+
+    :param integral: the running sum, m s, already clamped by :func:`error_integral_step`.
+    """
+    if out.shape[0] > OBS_SIZE:
+        out[OBS_ERROR_INTEGRAL] = integral / ERROR_INTEGRAL_SCALE
 
 
 @njit(cache=True, inline="always")

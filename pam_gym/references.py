@@ -33,6 +33,8 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "DEFAULT_MAX_REST_S",
+    "MIN_REST_S",
     "MAX_REF_ACCEL_M_S2",
     "MAX_REF_SPEED_M_S",
     "MAX_STEP_M",
@@ -563,7 +565,14 @@ def _random_sine(rng: np.random.Generator, duration_s: float) -> Reference:
     return sine(offset, amp, freq, duration_s, phase, name="random_sine")
 
 
-def _random_moves(rng: np.random.Generator, duration_s: float) -> Reference:
+#: Longest rest of the ``moves`` kind by default, s (the training family's U(0.2, 3) s).
+DEFAULT_MAX_REST_S = 3.0
+#: Shortest rest of the ``moves`` kind, s: the lower end of its rest draw.
+MIN_REST_S = 0.2
+
+
+def _random_moves(rng: np.random.Generator, duration_s: float,
+                  max_rest_s: float = DEFAULT_MAX_REST_S) -> Reference:
     hold_start = rng.uniform(0.0, 1.0)
     setpoints = [rng.uniform(WORKSPACE_MIN_M, WORKSPACE_MAX_M)]
     transitions: list[float] = []
@@ -573,7 +582,7 @@ def _random_moves(rng: np.random.Generator, duration_s: float) -> Reference:
         setpoints.append(rng.uniform(WORKSPACE_MIN_M, WORKSPACE_MAX_M))
         distance = abs(setpoints[-1] - setpoints[-2])
         transitions.append(max(rng.uniform(0.5, 3.0), _transition_time_min(distance)))
-        rests.append(rng.uniform(0.2, 3.0) if rng.uniform() < 0.5 else 0.0)
+        rests.append(rng.uniform(MIN_REST_S, max_rest_s) if rng.uniform() < 0.5 else 0.0)
         t += transitions[-1] + rests[-1]
     ref = _moves(setpoints, transitions, rests, hold_start, "random_moves")
     return _truncated(ref, duration_s)
@@ -622,7 +631,8 @@ def _random_spline(rng: np.random.Generator, duration_s: float) -> Reference:
 _RANDOM_KINDS = (_random_sine, _random_moves, _random_steps, _random_spline)
 
 
-def random_reference(rng: np.random.Generator, duration_s: float = 10.0) -> Reference:
+def random_reference(rng: np.random.Generator, duration_s: float = 10.0,
+                     max_rest_s: float = DEFAULT_MAX_REST_S) -> Reference:
     """Draw a training reference from the randomised family, using only ``rng``.
 
     The same generator state gives identical arrays bit for bit. One of four kinds is
@@ -637,7 +647,9 @@ def random_reference(rng: np.random.Generator, duration_s: float = 10.0) -> Refe
                   offset ~ U(2 + A, 34 - A); phase ~ U(0, 2 pi)
     ``moves``     hold ~ U(0, 1) s at a setpoint ~ U(2, 34), then 7th-order transitions to
                   new setpoints ~ U(2, 34) of time ~ U(0.5, 3) s (lengthened to meet 95 %
-                  of the limits), each followed with probability 1/2 by a rest ~ U(0.2, 3) s
+                  of the limits), each followed with probability 1/2 by a rest
+                  ~ U(0.2, max_rest_s) s (default 3 s; the paper's poly7_rest rests 10 s,
+                  ``max_rest_s=10`` trains for such rests)
     ``steps``     1-4 steps at times splitting the duration by weights ~ U(0.5, 1.5);
                   start level ~ U(2, 34), each next level ~ U within 20 mm and the workspace
     ``spline``    :func:`smooth_spline` through knots spaced ~ duration / ceil(duration /
@@ -653,6 +665,9 @@ def random_reference(rng: np.random.Generator, duration_s: float = 10.0) -> Refe
 
     :param rng: the only source of randomness
     :param duration_s: length, s (> 0)
+    :param max_rest_s: longest rest of the ``moves`` kind, s (>= MIN_REST_S = 0.2). The
+        default draws exactly the references it always drew, bit for bit. A rest is cut at
+        ``duration_s`` like the rest of the reference: a long rest needs a long episode.
     :return: a Reference named ``random_<kind>``
     """
     if not isinstance(rng, np.random.Generator):
@@ -661,7 +676,13 @@ def random_reference(rng: np.random.Generator, duration_s: float = 10.0) -> Refe
             "pass e.g. np.random.default_rng(seed)"
         )
     duration_s = _positive("duration_s", duration_s, "the reference length in seconds")
+    max_rest_s = _finite("max_rest_s", max_rest_s)
+    if max_rest_s < MIN_REST_S:
+        raise ValueError(f"max_rest_s = {max_rest_s:g} s must be >= {MIN_REST_S:g} s, the "
+                         "shortest rest; pass e.g. 10.0 for rests as long as the paper's")
     kind = _RANDOM_KINDS[int(rng.integers(len(_RANDOM_KINDS)))]
+    if kind is _random_moves:
+        return _random_moves(rng, duration_s, max_rest_s)
     return kind(rng, duration_s)
 
 

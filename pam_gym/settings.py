@@ -24,7 +24,7 @@ from pam_gym.lab import LabConfig, resolve_fidelity
 from pam_gym.observation import DEFAULT_REWARD_WEIGHTS
 from pam_gym.params import PAMParams, resolve_params
 from pam_gym.randomization import DomainRandomization, resolve_randomization
-from pam_gym.references import Reference, make_reference
+from pam_gym.references import DEFAULT_MAX_REST_S, MIN_REST_S, Reference, make_reference
 from pam_gym.rig import RigConfig, rig_substeps
 
 __all__ = [
@@ -46,6 +46,10 @@ class TrackSettings:
     :param control_hz: control rate, Hz. :param reward_weights: (w_u, w_du).
     :param random_duration_s: length of random references, s.
     :param randomization: per-episode domain randomisation, or None.
+    :param error_integral: the observation has the tenth field ``error_integral``
+        (:mod:`pam_gym.observation`).
+    :param random_max_rest_s: longest rest of the random references' ``moves`` kind, s
+        (:func:`pam_gym.references.random_reference`).
     """
 
     params: PAMParams
@@ -54,6 +58,8 @@ class TrackSettings:
     reward_weights: tuple[float, float]
     random_duration_s: float
     randomization: DomainRandomization | None
+    error_integral: bool = False
+    random_max_rest_s: float = DEFAULT_MAX_REST_S
 
 
 def _finite_number(name: str, value: Any, hint: str) -> float:
@@ -72,6 +78,8 @@ def resolve_settings(
     randomize: bool | DomainRandomization,
     reward_weights: tuple[float, float],
     random_duration_s: float,
+    error_integral: bool = False,
+    random_max_rest_s: float = DEFAULT_MAX_REST_S,
 ) -> TrackSettings:
     """Validate the env's constructor arguments (see :class:`pam_gym.env.PAMTrackEnv`).
 
@@ -111,8 +119,23 @@ def resolve_settings(
             f"random_duration_s = {duration:g} s is shorter than one control period at "
             f"{hz:g} Hz; pass at least {1.0 / hz:g} s (default 10.0)"
         )
+    if not isinstance(error_integral, (bool, np.bool_)):
+        raise ValueError(
+            f"error_integral = {error_integral!r} must be True or False (whether the "
+            "observation has the integral of the measured error)"
+        )
+    rest = _finite_number(
+        "random_max_rest_s", random_max_rest_s,
+        f"pass the longest rest of random references in s (default {DEFAULT_MAX_REST_S:g})",
+    )
+    if rest < MIN_REST_S:
+        raise ValueError(
+            f"random_max_rest_s = {rest:g} s must be >= {MIN_REST_S:g} s, the shortest rest "
+            f"of the random references; pass e.g. 10.0 for rests as long as the paper's"
+        )
     return TrackSettings(plant, lab, hz, (weights[0], weights[1]), duration,
-                         resolve_randomization(randomize, plant, lab))
+                         resolve_randomization(randomize, plant, lab), bool(error_integral),
+                         rest)
 
 
 def resolve_reference_spec(reference: Any, control_hz: float) -> str | Reference:

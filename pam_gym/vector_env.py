@@ -42,10 +42,10 @@ from pam_gym.kernel import (
     step_batch,
 )
 from pam_gym.lab import LabConfig
-from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, OBS_BOUNDS, OBS_SIZE
+from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, observation_bounds
 from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
-from pam_gym.references import Reference
+from pam_gym.references import DEFAULT_MAX_REST_S, Reference
 from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
 from pam_gym.settings import TrackSettings, resolve_reference_spec, resolve_settings
 from pam_gym.threads import ThreadPolicy
@@ -153,6 +153,8 @@ class PAMTrackVectorEnv(VectorEnv):
         render_mode: str | None = None,
         reward_weights: tuple[float, float] = DEFAULT_REWARD_WEIGHTS,
         random_duration_s: float = 10.0,
+        error_integral: bool = False,
+        random_max_rest_s: float = DEFAULT_MAX_REST_S,
         num_threads: int | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
@@ -166,7 +168,8 @@ class PAMTrackVectorEnv(VectorEnv):
         self._timed = self._policy.timed(int(num_envs))
         #: The settings of each env (its plant and rig; the rest is common to all).
         self._env_settings = _settings_per_env(
-            n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s
+            n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s,
+            error_integral, random_max_rest_s,
         )
         self._settings = self._env_settings[0]
         spec = resolve_reference_spec(reference, self._settings.control_hz)
@@ -179,9 +182,8 @@ class PAMTrackVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.action_space = batch_space(self.single_action_space, n)
-        self.single_observation_space = spaces.Box(
-            -OBS_BOUNDS, OBS_BOUNDS, (OBS_SIZE,), np.float32
-        )
+        bounds = observation_bounds(self._settings.error_integral)
+        self.single_observation_space = spaces.Box(-bounds, bounds, bounds.shape, np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
 
         self._ref_specs: list[str | Reference] = [spec] * n
@@ -374,7 +376,7 @@ class PAMTrackVectorEnv(VectorEnv):
 
     def _run(self, actions: np.ndarray):
         n = self.num_envs
-        obs = np.empty((n, OBS_SIZE), dtype=np.float32)
+        obs = np.empty((n, self.single_observation_space.shape[0]), dtype=np.float32)
         out = np.empty((len(REPORT_SLOTS), n))  # rows: the info values, then the reward
         terminated = np.empty(n, dtype=bool)
         truncated = np.empty(n, dtype=bool)

@@ -448,7 +448,7 @@ def test_the_sim_slots_are_distinct_and_the_state_of_advance_is_contiguous():
     names = ("TIME X V P U_SPOOL X_REF VOLTAGE REWARD DT H N_SUB SPOOL_HALF POS_STD POS_Q "
              "PR_STD PR_Q W_U W_DU N_STEPS STEP NOISE_I X_MEAS_PREV ACTION_PREV PRE_X PRE_V "
              "PRE_P PRE_U RATE SEGMENT SUBSTEPS RIG_ON VALVE_CMD LAT_Q0 LAT_Q1 T_GAS F_H1 F_H2 "
-             "F_H3 F_H4 F_FRIC LINE_STAGES RING_POS SPOOL_STATE").split()
+             "F_H3 F_H4 F_FRIC LINE_STAGES RING_POS SPOOL_STATE ERR_INT").split()
     slots = [getattr(kernel, name) for name in names]
     slots += range(kernel.RIG_Q, kernel.RIG_Q + kernel.N_Q)  # the packed rig
     slots += range(kernel.RING, kernel.RING + kernel.DELAY_RING_SLOTS)  # the delay ring

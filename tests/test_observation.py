@@ -18,6 +18,7 @@ from pam_gym.observation import (
     Measurement,
     decode,
     fill_observation,
+    observation_fields,
 )
 
 # unit of a docstring's scale column -> SI factor
@@ -79,6 +80,7 @@ def _table_rows(doc: str) -> list[tuple[int, str, float, float]]:
                          ids=["env manual", "module table"])
 def test_the_documented_observation_tables_match_obs_fields(doc):
     """Name, scale and bound of every row of the env manual's and the module's tables."""
+    # the nine fields, then the optional error_integral (its own row in both tables)
     expected = [(i, name, pytest.approx(scale, rel=1e-12), bound)
-                for i, (name, scale, _, bound) in enumerate(OBS_FIELDS)]
+                for i, (name, scale, _, bound) in enumerate(observation_fields(True))]
     assert _table_rows(doc) == expected
