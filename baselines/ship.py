@@ -5,12 +5,17 @@
     python -m pam_gym.baselines.ship copy runs/sac0 --which best      # -> baselines/policies/sac/
     pam-eval --controller ppo sac td3 --out results/rl          # the harness, 1 kHz
     python -m pam_gym.baselines.ship fill results/rl/results.csv        # figures -> model cards
+    python -m pam_gym.baselines.ship copy runs/ppo/seed_3 --seed-folder  # -> .../ppo/seed_3/
 
 ``copy`` takes the run's ``best_model.zip`` (the best held-out return, selected on
 random references only) or its final ``model.zip``, the matching ``vecnormalize.pkl``,
 ``evaluations.csv`` (for :mod:`pam_gym.baselines.curves`) and the model card, to which it adds
-``shipped_model`` and the file sizes. ``fill`` copies the rows of a pam-eval
-``results.csv`` (lab fidelity, seed 0) into each shipped card's ``pam_eval``.
+``shipped_model`` and the file sizes. With ``--seed-folder`` it goes to
+``baselines/policies/<algo>/seed_<s>/`` instead (``s`` the run's training seed), one of
+several shipped seeds that ``pam-eval --controller <algo>`` scores together
+(:mod:`pam_gym.eval.aggregate`); the agent in ``<algo>/`` itself is left alone. ``fill``
+copies the rows of a pam-eval ``results.csv`` (lab fidelity, seed 0) into each shipped
+card's ``pam_eval``.
 """
 
 from __future__ import annotations
@@ -32,10 +37,12 @@ _FIGURES = ("max_error_mm", "ss_error_mm", "rmse_mm", "overshoot_mm", "settling_
             "mean_abs_voltage_v", "valve_reversals_per_s")
 
 
-def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DIR) -> Path:
+def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DIR,
+             seed_folder: bool = False) -> Path:
     """Copy a finished pam-train run into ``dest_root/<algo>/``; returns that folder.
 
     :param run: the run directory. :param which: ``best`` or ``final``.
+    :param seed_folder: copy into ``dest_root/<algo>/seed_<s>/`` (the run's seed) instead.
     :raises FileNotFoundError: a file of the run is missing.
     """
     run = Path(run)
@@ -44,6 +51,10 @@ def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DI
     src_zip = run / ("best_model.zip" if which == "best" else "model.zip")
     src_stats = run / ("best_vecnormalize.pkl" if which == "best" else "vecnormalize.pkl")
     dest = dest_root / algo
+    if seed_folder:
+        from pam_gym.baselines.files import SEED_FOLDER
+
+        dest = dest / SEED_FOLDER.format(seed=int(card["seed"]))
     dest.mkdir(parents=True, exist_ok=True)
     for old in dest.iterdir():
         if old.is_file():
@@ -121,12 +132,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     c = sub.add_parser("copy")
     c.add_argument("run")
     c.add_argument("--which", choices=("best", "final"), default="best")
+    c.add_argument("--seed-folder", action="store_true",
+                   help="copy into baselines/policies/<algo>/seed_<s>/ (one of several seeds)")
     f = sub.add_parser("fill")
     f.add_argument("results")
     f.add_argument("--command", default=None, help="the pam-eval command that made it")
     args = p.parse_args(argv)
     if args.cmd == "copy":
-        print(copy_run(args.run, args.which))
+        print(copy_run(args.run, args.which, seed_folder=args.seed_folder))
     else:
         print("filled:", ", ".join(fill_scores(args.results, command=args.command)) or "none")
     return 0

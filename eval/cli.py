@@ -154,7 +154,7 @@ def _check_names(args: argparse.Namespace) -> None:
     if not args.controller:
         _fail("no controller given: pass --controller NAME (see --list)")
     known = _available_controllers()
-    unknown = [c for c in args.controller if c not in known]
+    unknown = [c for c in args.controller if c not in known and "@" not in c]
     if unknown:
         _fail(f"unknown controller {', '.join(map(repr, unknown))}; valid: {', '.join(known)}")
     _twice("--controller", args.controller, "controller")
@@ -181,6 +181,10 @@ class Checked:
     overrides: dict[str, dict[str, Any]]
     out: Path | None
     study: Any = None
+    #: the controllers to run: names, and ``(label, factory)`` pairs for shipped seeds
+    specs: Any = None
+    #: family -> its seeds' labels, for the families run as several seeds
+    seed_families: Any = None
 
 
 def check_arguments(argv: Sequence[str]) -> Checked | None:
@@ -231,13 +235,19 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
                 overrides.setdefault(name, {}).update(gains)
         except ValueError as err:
             _fail(err)
+    from pam_gym.eval.aggregate import seed_specs
+
+    try:
+        specs, seed_families = seed_specs(args.controller, overrides)
+    except (ValueError, FileNotFoundError, ImportError) as err:
+        _fail(err)
     out = None
     if args.out is not None:
         try:
             out = check_writable_folder(args.out)
         except ValueError as err:
             _fail(err)
-    return Checked(args, overrides, out)
+    return Checked(args, overrides, out, specs=specs, seed_families=seed_families)
 
 
 class _Stage:
@@ -302,7 +312,8 @@ def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
 
     stage.where = "while running; nothing was written"
     result = run_suite(
-        args.controller, args.experiments, args.seeds, seed_start=args.seed_start,
+        checked.specs or args.controller, args.experiments, args.seeds,
+        seed_start=args.seed_start,
         fidelity=args.fidelity, params=args.params,
         controller_overrides=checked.overrides, keep_traces=bool(checked.out and args.plots),
         progress=args.progress, on_failure=warn,
@@ -324,6 +335,15 @@ def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
         print()
         print("Step response (paper: no overshoot, < 0.1 mm within 0.5 s)")
         print(st)
+    aggregated = None
+    if checked.seed_families:
+        from pam_gym.eval.aggregate import aggregate_frame, aggregate_table
+
+        aggregated = aggregate_frame(frame)
+        print()
+        print("Over training seeds: interquartile mean [95 % stratified bootstrap interval], "
+              "mm (a classical controller: over the evaluation seeds)")
+        print(aggregate_table(aggregated))
     n_failed = int((frame["status"] != "ok").sum())
     print()
     if checked.out is not None:
@@ -332,6 +352,10 @@ def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
         command = " ".join([PROG] + [shlex.quote(a) for a in argv])
         paths = write_outputs(result, checked.out, plots=args.plots, command=command,
                               on_failure=warn)
+        if aggregated is not None:
+            from pam_gym.eval.aggregate import write_aggregate
+
+            paths += write_aggregate(aggregated, checked.out, command)
         print(f"wrote {len(paths)} files to {os.fspath(checked.out)}/: "
               + ", ".join(p.name for p in paths))
         stage.where = f"after writing the results to {os.fspath(checked.out)}/"

@@ -356,11 +356,14 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
     raw = list(raw or [])
 
     from pam_gym import controllers
+    from pam_gym.baselines.files import shipped_seeds
 
     out: dict[str, dict[str, Any]] = {}
     for name in ctrls:
         if name not in models and name not in ALGOS:
             continue
+        if name not in models and shipped_seeds(name):
+            continue  # its shipped seeds: built and checked by eval.aggregate.seed_specs
         kwargs: dict[str, Any] = {}
         where = ""
         if name in models:
