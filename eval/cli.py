@@ -205,9 +205,6 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
             plan = robustness_cli.check(args)
         except ValueError as err:
             _fail(err)
-        if args.gains:
-            _fail("--gains applies to a plain evaluation; a study scores the registered "
-                  "gains: drop --gains, or drop --robustness/--sweep")
         return Checked(args, {}, plan.out, plan)
     for flag in robustness_cli.study_flags_given(args):
         _fail(f"{flag} is a study flag: it needs --robustness N or --sweep NAME=LO:HI:N; "

@@ -183,6 +183,11 @@ def check(args: argparse.Namespace) -> StudyPlan:
 
         require_extra("ray", "--executor ray")  # a ValueError too: one line
     overrides = model_overrides(args, PROG)
+    if getattr(args, "gains", None):
+        from pam_gym.eval.gains import gains_overrides
+
+        for ctrl, gains in gains_overrides(args.gains, args.controller).items():
+            overrides.setdefault(ctrl, {}).update(gains)
     common = {"experiments": getattr(args, "experiments", None),
               "seed": 0 if seed is None else seed,
               "fidelity": getattr(args, "fidelity", "lab"),

@@ -403,3 +403,18 @@ def test_the_objective_per_kind_adds_up_to_the_objective() -> None:
     assert mean == pytest.approx(g.record["objective_mm"], rel=1e-12)
     table = gains_files.kind_table("lab/pid")
     assert table.count("\n") == 5 and "random_steps" in table
+
+
+def test_a_robustness_study_runs_and_records_the_gains_of_a_gains_file(tmp_path) -> None:
+    import json as _json
+
+    from pam_gym.eval.cli import main as pam_eval
+    from pam_gym.eval.gains import read_gains
+
+    out = tmp_path / "study"
+    code = pam_eval(["--controller", "pid", "--gains", "lab/pid", "--robustness", "2",
+                     "--experiments", "step", "--out", str(out), "--no-progress"])
+    assert code == 0
+    spec = _json.dumps(_json.loads((out / "study.json").read_text()))
+    for value in read_gains("lab/pid", "pid").gains.values():
+        assert repr(value) in spec or str(value) in spec
