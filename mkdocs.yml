@@ -100,6 +100,7 @@ nav:
       - "Robustness: 200 plants": robustness/report.md
       - "Sweep: viscous damping": sweep_damping/report.md
       - "Calibration: the rig tier": calibration/rig/residuals.md
+      - "The verdict: two tiers": verdict/verdict.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md
