@@ -7,7 +7,8 @@ precipice" (NeurIPS 2021, the ``rliable`` library): for one experiment and one f
 scores form a matrix ``(training seeds, evaluation seeds)``, and
 
 - the **IQM** is the interquartile mean of all its entries: the mean of the middle 50 %
-  (``scipy.stats.trim_mean(scores, 0.25, axis=None)``, rliable's ``aggregate_iqm``),
+  (``scipy.stats.trim_mean(scores, 0.25, axis=None)``, rliable's ``aggregate_iqm``,
+  written out in NumPy so that pam-eval imports no more than it did),
   robust to one bad seed yet using more than the median;
 - the **95 % interval** is the stratified percentile bootstrap: each of
   :data:`BOOTSTRAP_REPS` replicates resamples the training seeds with replacement
@@ -36,7 +37,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import trim_mean
 
 __all__ = [
     "BOOTSTRAP_REPS",
@@ -68,9 +68,17 @@ def family(label: str) -> str:
     return label.split("@", 1)[0]
 
 
+def _trimmed_means(rows: np.ndarray) -> np.ndarray:
+    """The 25 % trimmed mean of each row of a 2-D array: sorted, ``int(0.25 n)`` entries
+    cut from each end, the rest averaged (``scipy.stats.trim_mean(row, 0.25)``)."""
+    n = rows.shape[1]
+    cut = int(0.25 * n)
+    return np.sort(rows, axis=1)[:, cut:n - cut].mean(axis=1)
+
+
 def iqm(scores: np.ndarray) -> float:
     """Interquartile mean of every entry of ``scores`` (the mean of the middle 50 %)."""
-    return float(trim_mean(np.asarray(scores, dtype=np.float64), 0.25, axis=None))
+    return float(_trimmed_means(np.asarray(scores, dtype=np.float64).reshape(1, -1))[0])
 
 
 def iqm_interval(scores: Sequence[Sequence[float]] | np.ndarray, *,
@@ -101,7 +109,7 @@ def iqm_interval(scores: Sequence[Sequence[float]] | np.ndarray, *,
     # replicate r, run i, task j: a run index drawn within task j's column
     idx = rng.integers(0, n_runs, size=(reps, n_runs, n_tasks))
     samples = np.take_along_axis(np.broadcast_to(arr, (reps, n_runs, n_tasks)), idx, axis=1)
-    boot = trim_mean(samples.reshape(reps, -1), 0.25, axis=1)
+    boot = _trimmed_means(samples.reshape(reps, -1))
     tail = 50.0 * (1.0 - confidence)
     low, high = np.percentile(boot, [tail, 100.0 - tail])
     return iqm(arr), float(low), float(high)

@@ -356,14 +356,16 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
     raw = list(raw or [])
 
     from pam_gym import controllers
+    from pam_gym.baselines import POLICIES_DIR
     from pam_gym.baselines.files import shipped_seeds
 
     out: dict[str, dict[str, Any]] = {}
     for name in ctrls:
         if name not in models and name not in ALGOS:
             continue
-        if name not in models and shipped_seeds(name):
-            continue  # its shipped seeds: built and checked by eval.aggregate.seed_specs
+        if (name not in models and shipped_seeds(name)
+                and not (POLICIES_DIR / name / "model.zip").is_file()):
+            continue  # only seeds shipped: built and checked by eval.aggregate.seed_specs
         kwargs: dict[str, Any] = {}
         where = ""
         if name in models:
