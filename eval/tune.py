@@ -231,6 +231,12 @@ def _completed(study: Any) -> list[Any]:
     return study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
 
 
+def _waiting(study: Any) -> bool:
+    import optuna
+
+    return bool(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,)))
+
+
 def _objective(controller: str, ts: TrainingSet, space: Mapping[str, GainRange],
                trials: int, batch_size: int | None) -> Callable[[Any], float]:
     import optuna
@@ -348,9 +354,15 @@ def tune(controller: str, ts: TrainingSet, trials: int, *, sampler_seed: int = 0
     remaining = max(0, trials - before)
     reporter = _Reporter(on_trial)
     reporter.catch_up(study)
+    objective = _objective(controller, ts, space, trials, batch_size)
+    if remaining and jobs > 1 and _waiting(study):
+        # the enqueued defaults run here first: two processes popping one waiting trial
+        # of a SQLite storage at once may both run it (Optuna then refuses the second)
+        study.optimize(objective, n_trials=1, callbacks=[lambda s, t: reporter.catch_up(s)])
+        remaining = max(0, trials - len(_completed(study)))
     if remaining and jobs == 1:
-        study.optimize(_objective(controller, ts, space, trials, batch_size),
-                       n_trials=remaining, callbacks=[lambda s, t: reporter.catch_up(s)])
+        study.optimize(objective, n_trials=remaining,
+                       callbacks=[lambda s, t: reporter.catch_up(s)])
     elif remaining:
         _run_parallel(storage, name, controller, settings, trials, remaining,  # type: ignore[arg-type]
                       jobs, sampler_seed, batch_size, lambda: reporter.catch_up(study))
