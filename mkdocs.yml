@@ -101,6 +101,8 @@ nav:
       - "Sweep: viscous damping": sweep_damping/report.md
       - "Calibration: the rig tier": calibration/rig/residuals.md
       - "The verdict: two tiers": verdict/verdict.md
+      - "Robustness, rig tier: as shipped": robustness_rig_shipped/report.md
+      - "Robustness, rig tier: tuned": robustness_rig/report.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md
