@@ -10,7 +10,7 @@
 #   throughput comparison of docs/rl.md), batch 512 and 5 epochs: a quarter of ppo.yml's
 #   gradient work per env step, so that a seed trains in a few minutes on a 2-core machine.
 PAM-Track-v0:
-  n_timesteps: !!float 8e5
+  n_timesteps: !!float 1.6e6
   policy: 'MlpPolicy'
   n_envs: 32
   env_kwargs:
