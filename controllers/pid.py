@@ -28,8 +28,13 @@ buys a little J with much higher kp and kd and a valve that chatters. The search
 started from a loop shaping at mid-stroke (kv = 15 V/(m/s), near the inverse of the
 open-loop speed per volt; kp = 500 V/m; kd = 30 V/(m/s), a zero near the plant's slow
 mode of -13.3 1/s from ``tests/test_physics.py``; ki = 1000 V/(m s)). The defaults are
-its result, rounded; no command in the repository reruns the search, and
-``pam-eval --controller pid`` scores the defaults.
+its result, rounded. That search is not in the repository. ``pam-tune`` is the route
+that is (docs/tuning.md): ``pam-tune --controller pid --trials 500 --out
+eval/tuned/lab/pid.json`` does not reproduce these defaults but replaces them in the
+verdict (``pam-eval --controller pid --gains lab/pid``): on the five experiments, seeds
+0-2, the step's overshoot falls from 1.325 to 0.006 mm and the 7th-order trajectory's
+maximum error rises from 0.010 to 0.084 mm. ``pam-eval --controller pid`` keeps scoring
+these defaults, so that its figures stay comparable with the committed results.
 
 Batches: the state of n rigs is one float64 array (difference, low-pass, integral per
 row) and :func:`_pid_step` runs the law rig by rig in compiled code; ``act`` is the case

@@ -80,9 +80,11 @@ reconstructed plant over ``pam_gym.references.random_reference`` seeds 100-115 (
 each) with the score J of :mod:`pam_gym.controllers.pid`. The score is flat over a wide
 region of lambda and K; lambda = 80, K = 200, phi = 0.2 is the point of that region whose
 command chatters least, and 5 Pa of pressure process noise keeps the chatter low. The
-velocity and force process noises were set, not searched. No command in the repository
-reruns the grids; ``pam-eval --controller smc`` scores the defaults and
-``pam-eval --controller smc --robustness N --out DIR`` scores them on perturbed plants.
+velocity and force process noises were set, not searched. The grids are not in the
+repository. ``pam-tune`` is the route that is (docs/tuning.md): ``pam-tune --controller
+smc --trials 500 --out eval/tuned/lab/smc.json`` gives gains close to these that improve
+every paper figure; the verdict (``python -m pam_gym.eval.verdict``) scores both, as
+"smc (shipped)" and "smc (tuned)". ``pam-eval --controller smc`` scores the defaults.
 
 Batches: each rig has its own observer state (a row of :attr:`ModelObserver.z`) and its
 own integral and previous reference (a row of the controller's state); all rigs share
