@@ -221,12 +221,19 @@ def test_pam_train_refuses_an_empty_out_which_would_be_the_current_folder(
 
 
 # --- Ctrl-C: one line, exit 130, no traceback ---------------------------------------------
+def _as_from_a_shell() -> None:
+    """In the child before it runs the command: SIGINT at its default and unblocked, as a
+    shell starts a command, whatever this test process inherited or changed."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _interrupted(cmd: list[str], ready: Callable[[int, str], bool], cwd: Path
                  ) -> tuple[int, str, str]:
     """Start ``cmd``, wait until ``ready(pid, stdout so far)``, send SIGINT to its process
     group (a terminal's Ctrl-C) and return (exit status, stdout, stderr)."""
     proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True,
+                            text=True, start_new_session=True, preexec_fn=_as_from_a_shell,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     out: list[str] = []
     err: list[str] = []
