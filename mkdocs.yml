@@ -97,6 +97,9 @@ nav:
   - Layout: layout.md
   - Generated reports:
       - "pam-eval: seven controllers": results/report.md
+      - "pam-eval: over training seeds": results/aggregate.md
+      - "PPO, five seeds": rl_seeds/report.md
+      - "PPO, five seeds: over training seeds": rl_seeds/aggregate.md
       - "Robustness: 200 plants": robustness/report.md
       - "Sweep: viscous damping": sweep_damping/report.md
       - "Calibration: the rig tier": calibration/rig/residuals.md
