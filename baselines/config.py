@@ -53,6 +53,9 @@ __all__ = [
     "policy_hz_of",
 ]
 
+#: The SB3 algorithms pam-train trains (``--algo``). The names of the shipped agents
+#: (``ppo``, ``ppo_rig``, ``pismc+ppo``, ...) are policy families:
+#: :data:`pam_gym.baselines.families.FAMILIES`.
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pam_gym.baselines import POLICIES_DIR
-from pam_gym.baselines.config import ALGOS
+from pam_gym.baselines.families import FAMILY_NAMES
 
 __all__ = ["main", "plot_curves"]
 
@@ -88,10 +88,11 @@ def plot_curves(folders: Sequence[str | Path], out: str | Path = DEFAULT_OUT) ->
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m pam_gym.baselines.curves [RUN ...] [--out PNG]``."""
     p = argparse.ArgumentParser(prog="python -m pam_gym.baselines.curves")
-    p.add_argument("runs", nargs="*", help="run folders (default: the shipped agents)")
+    p.add_argument("runs", nargs="*", help="run folders (default: the agent each policy "
+                   "family ships in its own folder)")
     p.add_argument("--out", default=str(DEFAULT_OUT))
     args = p.parse_args(argv)
-    runs = args.runs or [POLICIES_DIR / a for a in ALGOS
+    runs = args.runs or [POLICIES_DIR / a for a in FAMILY_NAMES
                          if (POLICIES_DIR / a / "evaluations.csv").is_file()]
     print(plot_curves(runs, args.out))
     return 0

@@ -71,6 +71,7 @@ __all__ = [
     "PolicyFiles",
     "SEED_FOLDER",
     "seed_label",
+    "shipped_model_folder",
     "shipped_seed_folder",
     "shipped_seeds",
     "checkpoint_steps",
@@ -129,45 +130,81 @@ class PolicyFiles:
 
 
 # --- shipped seeds --------------------------------------------------------------------
-#: A shipped training seed's folder inside ``baselines/policies/<algo>/``: ``seed_<s>``.
+#: A shipped training seed's folder inside ``baselines/policies/<family>/``: ``seed_<s>``.
 SEED_FOLDER = "seed_{seed}"
 _SEED_DIR = re.compile(r"seed_(0|[1-9][0-9]*)")
 
 
-def shipped_seeds(algo: str, root: Path | None = None) -> list[int]:
-    """The training seeds shipped for ``algo``, ascending: the folders
-    ``baselines/policies/<algo>/seed_<s>/`` that hold a ``model.zip`` (none: [], the
-    algorithm ships one agent in ``baselines/policies/<algo>/`` itself).
+def _policies_root(root: Path | None) -> Path:
+    """``root``, or :data:`pam_gym.baselines.POLICIES_DIR` read now."""
+    if root is not None:
+        return Path(root)
+    from pam_gym import baselines
+
+    return baselines.POLICIES_DIR
+
+
+def shipped_seeds(family: str, root: Path | None = None) -> list[int]:
+    """The training seeds shipped for a policy family (``ppo``, ``ppo_rig``,
+    ``pismc+ppo``, ...: :mod:`pam_gym.baselines.families`), ascending: the folders
+    ``baselines/policies/<family>/seed_<s>/`` that hold a ``model.zip`` (none: [], the
+    family ships at most one agent, in ``baselines/policies/<family>/`` itself).
 
     :param root: the policies folder (default :data:`pam_gym.baselines.POLICIES_DIR`).
     """
-    from pam_gym.baselines import POLICIES_DIR
-
-    folder = (POLICIES_DIR if root is None else Path(root)) / algo
+    folder = _policies_root(root) / family
     if not folder.is_dir():
         return []
     return sorted(int(m.group(1)) for d in folder.iterdir()
                   if (m := _SEED_DIR.fullmatch(d.name)) and (d / FINAL_MODEL).is_file())
 
 
-def shipped_seed_folder(algo: str, seed: int, root: Path | None = None) -> Path:
-    """The folder of shipped seed ``seed`` of ``algo`` (``.../<algo>/seed_<s>/``).
+def shipped_seed_folder(family: str, seed: int, root: Path | None = None) -> Path:
+    """The folder of shipped seed ``seed`` of a family (``.../<family>/seed_<s>/``).
 
-    :raises ValueError: that seed is not shipped (the message lists the shipped ones).
+    :raises ValueError: that seed is not shipped (the message lists the shipped ones, or
+        says how to train and ship the family when it has none).
     """
-    from pam_gym.baselines import POLICIES_DIR
-
-    seeds = shipped_seeds(algo, root)
+    seeds = shipped_seeds(family, root)
     if seed not in seeds:
-        have = (f"the shipped seeds are {', '.join(map(str, seeds))}" if seeds
-                else f"{algo} ships no seed folders, only its one agent (use {algo!r})")
-        raise ValueError(f"{seed_label(algo, seed)!r}: no shipped seed {seed} of {algo}; {have}")
-    return (POLICIES_DIR if root is None else Path(root)) / algo / SEED_FOLDER.format(seed=seed)
+        folder = _policies_root(root) / family
+        if seeds:
+            have = f"the shipped seeds are {', '.join(map(str, seeds))}"
+        elif (folder / FINAL_MODEL).is_file():
+            have = f"{family} ships no seed folders, only its one agent (use {family!r})"
+        else:
+            from pam_gym.baselines.families import FAMILIES
+
+            fam = FAMILIES.get(family)
+            have = (fam.nothing_shipped(root) if fam is not None
+                    else f"{str(folder)!r} holds no seed_<s>/model.zip")
+        raise ValueError(f"{seed_label(family, seed)!r}: no shipped seed {seed} of "
+                         f"{family}; {have}")
+    return _policies_root(root) / family / SEED_FOLDER.format(seed=seed)
 
 
-def seed_label(algo: str, seed: int) -> str:
+def shipped_model_folder(family: str, root: Path | None = None) -> Path:
+    """The folder ``controllers.make(family)`` loads without a ``model_path``: the
+    family's own agent ``baselines/policies/<family>/`` if it holds a ``model.zip``,
+    else its lowest shipped seed ``<family>/seed_<s>/``.
+
+    :raises FileNotFoundError: nothing shipped; the message names the folder and the
+        commands that train and ship the family.
+    """
+    folder = _policies_root(root) / family
+    if (folder / FINAL_MODEL).is_file():
+        return folder
+    seeds = shipped_seeds(family, root)
+    if seeds:
+        return folder / SEED_FOLDER.format(seed=seeds[0])
+    from pam_gym.baselines.families import get_family
+
+    raise FileNotFoundError(get_family(family).nothing_shipped(root))
+
+
+def seed_label(family: str, seed: int) -> str:
     """The label a shipped seed is scored under: ``ppo@3``."""
-    return f"{algo}@{seed}"
+    return f"{family}@{seed}"
 
 
 # --- naming ---------------------------------------------------------------------------

@@ -55,10 +55,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pam_gym.baselines import POLICIES_DIR
 from pam_gym.baselines.actor import compile_actor
-from pam_gym.baselines.config import ALGOS
-from pam_gym.baselines.files import find_policy_files
+from pam_gym.baselines.families import FAMILIES, PolicyFamily, get_family
+from pam_gym.baselines.files import find_policy_files, shipped_model_folder
 from pam_gym.controllers.base import (
     NonFiniteCommandError,
     act_one_rig,
@@ -83,6 +82,7 @@ from pam_gym.observation import (
 
 __all__ = [
     "PolicyController",
+    "make_policy",
     "make_ppo",
     "make_sac",
     "make_td3",
@@ -101,31 +101,36 @@ class PolicyController:
     :meth:`act` are the case n = 1. A policy whose architecture the actor module does not
     compile (or ``deterministic=False``) runs ``model.predict`` one row at a time.
 
-    :param algo: ``ppo``, ``sac`` or ``td3``.
+    :param family: a policy family of :data:`pam_gym.baselines.families.FAMILIES`
+        (``ppo``, ``sac``, ``td3``, ``ppo_rig``, ...); its SB3 algorithm loads the model.
     :param model_path: a run folder (pam-train, rl-zoo3, shipped) or a model ``.zip``
-        (default: the shipped ``baselines/policies/<algo>/``); see
-        :mod:`pam_gym.baselines.files`.
+        (default: the family's shipped agent, :func:`pam_gym.baselines.files.
+        shipped_model_folder`: ``baselines/policies/<family>/``, else its lowest shipped
+        seed); see :mod:`pam_gym.baselines.files`.
     :param policy_hz: the agent's rate, Hz: required for a bare zip, otherwise read from
         the files (a different value is refused).
     :param vecnormalize: the ``VecNormalize`` statistics of a bare zip, or ``False`` if
         it was trained on raw observations; default: what the files say.
     :param deterministic: use the policy's mean action (default True).
     :raises ImportError: the ``rl`` extra is missing (the message says how to install it).
-    :raises FileNotFoundError: no model there, or the statistics it needs are missing.
-    :raises ValueError: a model of another algorithm, one that does not load, or a rate or
-        normalisation that cannot be told or contradicts the files.
+    :raises FileNotFoundError: no model there (a family with nothing shipped: the message
+        names its folder and the commands that train and ship it), or the statistics it
+        needs are missing.
+    :raises ValueError: not a family, a model of another algorithm, one that does not
+        load, or a rate or normalisation that cannot be told or contradicts the files.
     """
 
-    def __init__(self, algo: str, model_path: str | Path | None = None, *,
+    def __init__(self, family: str, model_path: str | Path | None = None, *,
                  policy_hz: float | None = None,
                  vecnormalize: str | Path | bool | None = None,
                  deterministic: bool = True) -> None:
-        if algo not in ALGOS:
-            raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
-        require_extra("rl", f"controller {algo!r}")
-        self.name = algo
-        self.algo = algo
-        self.files = find_policy_files(POLICIES_DIR / algo if model_path is None
+        fam = get_family(family)
+        require_extra("rl", f"controller {fam.name!r}")
+        self.name = fam.name
+        #: the row of :data:`pam_gym.baselines.families.FAMILIES`
+        self.family: PolicyFamily = fam
+        algo = self.algo = fam.algo
+        self.files = find_policy_files(shipped_model_folder(fam.name) if model_path is None
                                        else model_path, policy_hz, vecnormalize)
         if self.files.algo is not None and self.files.algo != algo:
             raise ValueError(f"{str(self.files.model)!r} holds a {self.files.algo.upper()} "
@@ -276,8 +281,8 @@ class PolicyController:
         return np.clip(a, self._low, self._high).astype(np.float32)
 
     def __repr__(self) -> str:
-        return (f"PolicyController(algo={self.algo!r}, model={str(self.files.model)!r}, "
-                f"policy_hz={self.policy_hz:g})")
+        return (f"{type(self).__name__}(family={self.name!r}, algo={self.algo!r}, "
+                f"model={str(self.files.model)!r}, policy_hz={self.policy_hz:g})")
 
 
 def _load_model(algo: str, path: Path) -> Any:
@@ -330,6 +335,41 @@ def _load_stats(path: Path | None) -> tuple[Any, float, float]:
                          f"{np.shape(vn.obs_rms.mean)}; PAM-Track-v0 gives ({OBS_SIZE},), "
                          f"or ({observation_size(True)},) with error_integral=True")
     return vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
+
+
+def make_policy(family: str, model_path: str | Path | None = None,
+                **kwargs: Any) -> PolicyController:
+    """The shipped agent of ``family``, or the one at ``model_path``
+    (``controllers.make(family)``; a residual family builds its own controller,
+    :mod:`pam_gym.baselines.residual`).
+
+    :raises ValueError: not a family (the message lists them); see :class:`PolicyController`.
+    """
+    fam = get_family(family)
+    if model_path is None:
+        model_path = shipped_model_folder(fam.name)  # nothing shipped: refused here
+    if fam.is_residual:
+        from pam_gym.baselines.residual import ResidualController
+
+        return ResidualController(fam.name, model_path, **kwargs)
+    return PolicyController(fam.name, model_path, **kwargs)
+
+
+def __getattr__(name: str) -> Any:
+    """``make_<family>`` for every family of the table (the factory
+    :attr:`pam_gym.baselines.families.PolicyFamily.factory` names): ``make_ppo_rig``,
+    ``make_pismc_ppo``, ..."""
+    for fam in FAMILIES.values():
+        if fam.factory.rpartition(":")[2] == name:
+            def factory(model_path: str | Path | None = None, *, _family: str = fam.name,
+                        **kwargs: Any) -> PolicyController:
+                return make_policy(_family, model_path, **kwargs)
+
+            factory.__name__ = name
+            factory.__doc__ = (f"The shipped {fam.name!r} agent, or the one at model_path "
+                               f"(``controllers.make({fam.name!r})``).")
+            return factory
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_ppo(model_path: str | Path | None = None, **kwargs: Any) -> PolicyController:

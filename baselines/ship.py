@@ -1,4 +1,4 @@
-"""Ship a trained run as ``baselines/policies/<algo>/`` and fill in its pam-eval figures.
+"""Ship a trained run as ``baselines/policies/<family>/`` and fill in its pam-eval figures.
 
 ::
 
@@ -6,14 +6,20 @@
     pam-eval --controller ppo sac td3 --out results/rl          # the harness, 1 kHz
     python -m pam_gym.baselines.ship fill results/rl/results.csv        # figures -> model cards
     python -m pam_gym.baselines.ship copy runs/ppo/seed_3 --seed-folder  # -> .../ppo/seed_3/
+    python -m pam_gym.baselines.ship copy runs/ppo_rig/seed_3 --seed-folder --family ppo_rig
 
-``copy`` takes the run's ``best_model.zip`` (the best held-out return, selected on
+The destination is the folder of a policy family (:mod:`pam_gym.baselines.families`):
+``--family NAME``, else the family the run's model card records (``pismc+ppo`` for a
+residual run), else the run's algorithm (``ppo``, ``sac``, ``td3``). A family of
+another algorithm than the run's, or a residual family for a run that is not one (or
+the reverse), is refused before anything is copied; the shipped card records the
+family. ``copy`` takes the run's ``best_model.zip`` (the best held-out return, selected on
 random references only) or its final ``model.zip``, the matching ``vecnormalize.pkl``,
 ``evaluations.csv`` (for :mod:`pam_gym.baselines.curves`) and the model card, to which it adds
 ``shipped_model`` and the file sizes. With ``--seed-folder`` it goes to
-``baselines/policies/<algo>/seed_<s>/`` instead (``s`` the run's training seed), one of
-several shipped seeds that ``pam-eval --controller <algo>`` scores together
-(:mod:`pam_gym.eval.aggregate`); the agent in ``<algo>/`` itself is left alone. ``fill``
+``baselines/policies/<family>/seed_<s>/`` instead (``s`` the run's training seed), one of
+several shipped seeds that ``pam-eval --controller <family>`` scores together
+(:mod:`pam_gym.eval.aggregate`); the agent in ``<family>/`` itself is left alone. ``fill``
 copies the rows of a pam-eval ``results.csv`` (lab fidelity, seed 0) into each shipped
 card's ``pam_eval``.
 """
@@ -29,28 +35,68 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pam_gym.baselines import POLICIES_DIR
-from pam_gym.baselines.config import ALGOS
+from pam_gym.baselines.families import FAMILIES, FAMILY_NAMES, PolicyFamily, get_family
 
-__all__ = ["copy_run", "fill_scores", "main"]
+__all__ = ["copy_run", "fill_scores", "main", "run_family"]
 
 _FIGURES = ("max_error_mm", "ss_error_mm", "rmse_mm", "overshoot_mm", "settling_time_s",
             "mean_abs_voltage_v", "valve_reversals_per_s")
 
 
+def run_family(card: dict, family: str | None = None) -> PolicyFamily:
+    """The family a run with model card ``card`` ships into: ``family``, else the card's
+    ``family``, else its algorithm; checked against the run.
+
+    :raises ValueError: not a family (the message lists them), a family of another
+        algorithm, or a residual family for a run that is not one (or the reverse).
+    """
+    algo = str(card.get("algorithm", "")).lower()
+    name = family or card.get("family") or algo
+    fam = get_family(name)
+    if fam.algo != algo:
+        raise ValueError(f"family {fam.name!r} is {fam.algo.upper()} agents; the run holds a "
+                         f"{algo.upper()} model: pass --family with one of "
+                         + ", ".join(f.name for f in FAMILIES.values() if f.algo == algo))
+    residual = card.get("residual")
+    if fam.is_residual != (residual is not None):
+        what = (f"a residual run on {residual.get('base')!r}" if residual else
+                "a run that commands the valve itself (no residual in its model card)")
+        fits = [f.name for f in FAMILIES.values()
+                if f.algo == algo and f.is_residual == (residual is not None)]
+        raise ValueError(f"family {fam.name!r} "
+                         + ("adds a correction to " + repr(fam.residual_on) if fam.is_residual
+                            else "commands the valve itself")
+                         + f", but the run is {what}; pass --family with one of "
+                         + ", ".join(fits))
+    if fam.is_residual and residual.get("base") != fam.residual_on:
+        raise ValueError(f"family {fam.name!r} corrects {fam.residual_on!r}, the run "
+                         f"{residual.get('base')!r}")
+    return fam
+
+
 def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DIR,
-             seed_folder: bool = False) -> Path:
-    """Copy a finished pam-train run into ``dest_root/<algo>/``; returns that folder.
+             seed_folder: bool = False, family: str | None = None) -> Path:
+    """Copy a finished pam-train run into ``dest_root/<family>/``; returns that folder.
 
     :param run: the run directory. :param which: ``best`` or ``final``.
-    :param seed_folder: copy into ``dest_root/<algo>/seed_<s>/`` (the run's seed) instead.
+    :param seed_folder: copy into ``dest_root/<family>/seed_<s>/`` (the run's seed) instead.
+    :param family: the policy family (default: the card's, else the run's algorithm;
+        :func:`run_family`).
     :raises FileNotFoundError: a file of the run is missing.
+    :raises ValueError: a family that does not fit the run (nothing is copied).
     """
     run = Path(run)
     card = json.loads((run / "model_card.json").read_text())
     algo = card["algorithm"].lower()
+    fam = run_family(card, family)
     src_zip = run / ("best_model.zip" if which == "best" else "model.zip")
     src_stats = run / ("best_vecnormalize.pkl" if which == "best" else "vecnormalize.pkl")
-    dest = dest_root / algo
+    for src in (src_zip, run / "evaluations.csv") + (
+            (src_stats,) if card.get("normalize") is not None else ()):
+        if not src.is_file():
+            raise FileNotFoundError(f"{str(src)!r} is missing; ship a finished pam-train run")
+    card["family"] = fam.name
+    dest = fam.folder(dest_root)
     if seed_folder:
         from pam_gym.baselines.files import SEED_FOLDER
 
@@ -79,8 +125,9 @@ def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DI
         card["shipped_model_timesteps"] = int(card["timesteps_done"])
     from pam_gym.baselines.config import default_config_path
 
-    if Path(card.get("config_file", "")) == default_config_path(algo):
-        card["config_file"] = f"baselines/hyperparams/{algo}.yml"
+    config = Path(card.get("config_file", ""))
+    if config.parent == default_config_path(algo).parent:  # a shipped hyperparameter file
+        card["config_file"] = f"baselines/hyperparams/{config.name}"
     card["wall_clock_note"] = (
         "wall_clock_s is the training time on a 2-core machine shared with other jobs "
         "(another training ran beside it); on an idle machine it is shorter")
@@ -94,13 +141,13 @@ def fill_scores(results_csv: str | Path, dest_root: Path = POLICIES_DIR,
                 command: str | None = None) -> list[str]:
     """Write each shipped agent's rows of a pam-eval ``results.csv`` into its card.
 
-    :returns: the algorithms whose cards were updated.
+    :returns: the families whose cards were updated.
     """
     import pandas as pd
 
     frame = pd.read_csv(results_csv)
     done = []
-    for algo in ALGOS:
+    for algo in FAMILY_NAMES:
         card_path = dest_root / algo / "model_card.json"
         rows = frame[frame["controller"] == algo]
         if rows.empty or not card_path.is_file():
@@ -133,13 +180,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     c.add_argument("run")
     c.add_argument("--which", choices=("best", "final"), default="best")
     c.add_argument("--seed-folder", action="store_true",
-                   help="copy into baselines/policies/<algo>/seed_<s>/ (one of several seeds)")
+                   help="copy into baselines/policies/<family>/seed_<s>/ (one of several "
+                   "seeds)")
+    c.add_argument("--family", choices=FAMILY_NAMES, default=None,
+                   help="the policy family to ship into (default: the one the run's model "
+                   "card records, else its algorithm)")
     f = sub.add_parser("fill")
     f.add_argument("results")
     f.add_argument("--command", default=None, help="the pam-eval command that made it")
     args = p.parse_args(argv)
     if args.cmd == "copy":
-        print(copy_run(args.run, args.which, seed_folder=args.seed_folder))
+        try:
+            print(copy_run(args.run, args.which, seed_folder=args.seed_folder,
+                           family=args.family))
+        except (ValueError, FileNotFoundError) as err:
+            p.exit(2, f"{p.prog}: error: {err}\n")
     else:
         print("filled:", ", ".join(fill_scores(args.results, command=args.command)) or "none")
     return 0

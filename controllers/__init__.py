@@ -16,6 +16,9 @@ name                       controller
 ``smc``                    traditional integral SMC with model-based equivalent control
 ``pid``                    PID with derivative filter, anti-windup, velocity feedforward
 ``ppo``, ``sac``, ``td3``  the RL baselines (:mod:`pam_gym.baselines.policy`), imported lazily
+``ppo_rig``, ``pismc+ppo``  and every other policy family of
+                           :data:`pam_gym.baselines.families.FAMILIES` (PPO on the rig
+                           tier; PPO's bounded correction of PISMC's command)
 =========================  ==========================================================
 """
 
@@ -68,6 +71,17 @@ register("pismc")(PISMC)
 register("pismc_unsquared")(_pismc_unsquared)
 register("smc")(SMC)
 register("pid")(PID)
-# The RL baselines: imported (with torch) only when made.
-for _algo in ("ppo", "sac", "td3"):
-    register_lazy(_algo, f"pam_gym.baselines.policy:make_{_algo}")
+# The RL baselines, one per row of the family table: imported (with torch) only when made.
+def _register_families() -> None:
+    from pam_gym.baselines.families import FAMILIES
+    from pam_gym.controllers import registry
+
+    for family in FAMILIES.values():
+        if "+" in family.name:
+            # registry's name rule has no "+" yet; the table's names are checked there
+            registry._add(family.name, family.factory, False)
+        else:
+            register_lazy(family.name, family.factory)
+
+
+_register_families()

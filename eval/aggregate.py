@@ -25,9 +25,10 @@ numbers in ``tests/test_aggregate.py``.
 A classical controller is deterministic given the evaluation seed: it has one
 "training seed", and its IQM and interval are over the evaluation seeds alone.
 
-Labels: a policy's seeds are scored as ``<algo>@<seed>`` (``ppo@3``:
-:func:`pam_gym.baselines.files.shipped_seeds`), and :func:`family` maps a label to its
-algorithm, so the rows of a pam-eval ``results.csv`` group by family.
+Labels: a policy family's seeds are scored as ``<family>@<seed>`` (``ppo@3``,
+``pismc+ppo@0``: :func:`pam_gym.baselines.files.shipped_seeds`; the families are
+:data:`pam_gym.baselines.families.FAMILIES`), and :func:`family` maps a label to its
+family, so the rows of a pam-eval ``results.csv`` group by family.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ FIGURES = ("max_error_mm", "ss_error_mm")
 
 
 def family(label: str) -> str:
-    """The algorithm of a seed's label: ``"ppo@3"`` -> ``"ppo"``; other labels as they are."""
+    """The family of a seed's label: ``"ppo@3"`` -> ``"ppo"``; other labels as they are."""
     return label.split("@", 1)[0]
 
 
@@ -180,55 +181,66 @@ def aggregate_table(agg: Any) -> str:
 
 def seed_specs(names: Sequence[str], overrides: dict[str, dict[str, Any]]
                ) -> tuple[list[Any], dict[str, list[str]]]:
-    """pam-eval's controller names with each policy's shipped seeds spelled out.
+    """pam-eval's controller names with each policy family's shipped seeds spelled out.
 
-    ``ppo`` with shipped seed folders (:func:`pam_gym.baselines.files.shipped_seeds`) and
-    no ``--model`` becomes one ``("ppo@<s>", factory)`` pair per seed; ``ppo@3`` becomes
-    that seed's pair; every other name stays as it is. Each seed's model is built once
-    here, so a broken one stops the command before anything runs.
+    A policy family (:data:`pam_gym.baselines.families.FAMILIES`: ``ppo``, ``ppo_rig``,
+    ``pismc+ppo``, ...) with shipped seed folders
+    (:func:`pam_gym.baselines.files.shipped_seeds`) and no ``--model`` becomes one
+    ``("<family>@<s>", factory)`` pair per seed; ``ppo@3`` becomes that seed's pair; a
+    family that ships only its one agent stays as it is, and one with nothing shipped is
+    refused (the message names its folder and how to train and ship it); every other
+    name stays as it is. Each seed's model is built once here, so a broken one stops the
+    command before anything runs.
 
     :param names: the ``--controller`` names. :param overrides: their overrides (a name
         with a ``model_path`` is not expanded).
     :return: ``(specs for run_suite, {family: its seeds' labels})`` for the expanded ones.
-    :raises ValueError: ``algo@s`` of an unknown algorithm, a seed that is not shipped, a
+    :raises ValueError: ``family@s`` of an unknown family, a seed that is not shipped, a
         ``--model`` given to a seed label, or a seed's model that does not load.
+    :raises FileNotFoundError: a family with nothing shipped.
     """
     from functools import partial
 
-    from pam_gym.baselines.config import ALGOS
-    from pam_gym.baselines.files import shipped_seed_folder, shipped_seeds
+    from pam_gym.baselines.families import FAMILIES, FAMILY_NAMES
+    from pam_gym.baselines.files import (
+        seed_label,
+        shipped_model_folder,
+        shipped_seed_folder,
+        shipped_seeds,
+    )
 
     specs: list[Any] = []
     expanded: dict[str, list[str]] = {}
     for name in names:
-        algo, at, seed_text = name.partition("@")
+        fam, at, seed_text = name.partition("@")
         if at:
-            if algo not in ALGOS:
-                raise ValueError(f"{name!r}: {algo!r} is not a trained algorithm; the form "
-                                 f"<algo>@<seed> takes one of {', '.join(ALGOS)}")
+            if fam not in FAMILIES:
+                raise ValueError(f"{name!r}: {fam!r} is not a trained policy family; the "
+                                 f"form <family>@<seed> takes one of {', '.join(FAMILY_NAMES)}")
             if not seed_text.isdigit() or (seed_text != "0" and seed_text.startswith("0")):
                 raise ValueError(f"{name!r}: the seed {seed_text!r} must be a whole number, "
-                                 f"e.g. {algo}@3")
+                                 f"e.g. {fam}@3")
             if overrides.get(name):
-                raise ValueError(f"{name!r} names a shipped seed; --model applies to {algo!r}")
+                raise ValueError(f"{name!r} names a shipped seed; --model applies to {fam!r}")
             seeds = [int(seed_text)]
-        elif name in ALGOS and "model_path" not in overrides.get(name, {}):
+        elif name in FAMILIES and "model_path" not in overrides.get(name, {}):
             seeds = shipped_seeds(name)
             if not seeds:
+                shipped_model_folder(name)  # nothing shipped at all: refused here
                 specs.append(name)
                 continue
         else:
             specs.append(name)
             continue
         for s in seeds:
-            label = f"{algo}@{s}"
-            folder = shipped_seed_folder(algo, s)
+            label = seed_label(fam, s)
+            folder = shipped_seed_folder(fam, s)
             from pam_gym import controllers
 
-            factory = partial(controllers.make, algo, model_path=str(folder))
+            factory = partial(controllers.make, fam, model_path=str(folder))
             factory()  # built once now: a model that does not load stops the command here
             specs.append((label, factory))
-            expanded.setdefault(algo, []).append(label)
+            expanded.setdefault(fam, []).append(label)
     return specs, expanded
 
 

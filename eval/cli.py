@@ -116,7 +116,7 @@ def _available_controllers() -> list[str]:
 
 
 def _print_list() -> None:
-    from pam_gym.baselines.config import ALGOS
+    from pam_gym.baselines.families import FAMILIES
     from pam_gym.eval.experiments import EXPERIMENTS
     from pam_gym.eval.paper import TABLE4
     from pam_gym.extras import install_command, is_installed
@@ -124,7 +124,7 @@ def _print_list() -> None:
     rl_missing = not is_installed("rl")
     print("controllers:")
     for name in _available_controllers():
-        needs = f"  (needs {install_command('rl')})" if rl_missing and name in ALGOS else ""
+        needs = f"  (needs {install_command('rl')})" if rl_missing and name in FAMILIES else ""
         print(f"  {name}{needs}")
     print("experiments (Table 4 order):")
     for e in EXPERIMENTS.values():
