@@ -27,15 +27,17 @@ paper's gains (Table 3), on the same rigs (``--target-mm`` replaces it by a numb
 **Training.** PPO with an rl-zoo3 hyperparameter file (``--config``, default
 ``baselines/hyperparams/ppo_fast.yml``) on the native vector env, as ``pam-train`` builds
 it (:func:`pam_gym.baselines.train.make_train_env`, the same model arguments). Every
-``--eval-freq`` env steps the current policy is saved as a checkpoint
+``--eval-freq`` env steps (at the start of the next rollout: the policy after the last
+gradient phase) the current policy is saved as a checkpoint
 (``checkpoints/model_<n>_steps.zip`` with its statistics) and scored as ``pam-eval
 --model`` scores it: the checkpoint is loaded through ``controllers.make("ppo",
 model_path=...)`` and run through the harness on the held-out rigs. The RNG states of
 torch, NumPy and ``random`` are restored after each evaluation, so the evaluations do not
 change the training. Training stops at the first evaluation whose figure is at or below
 PISMC's (reached), or at ``--max-wall-s`` seconds of wall time, or ``--max-steps`` env
-steps (the config's ``n_timesteps`` by default); the policy of the last step is
-scored once more if it was not just scored.
+steps (the config's ``n_timesteps`` by default; PPO ends the rollout it is in); the last
+policy is then scored once more if it changed since it was last scored. The first
+evaluation that counts is the first after training started.
 
 **The clock** starts when ``learn`` starts: after PISMC's figure, after the envs and the
 model are built, and after one evaluation of the untrained policy at 0 steps (which
@@ -56,8 +58,8 @@ file                       content
 ``config.yml``             the config, as pam-train copies it
 ``checkpoints/``           each evaluated policy, ``model_<n>_steps.zip`` and
                            ``model_vecnormalize_<n>_steps.pkl``
-``model.zip``              the last policy (the one that reached the target, if it did),
-                           with ``vecnormalize.pkl``
+``model.zip``              the last policy scored (the one that reached the target, if it
+                           did), with ``vecnormalize.pkl``: its figures are the result's
 ``best_model.zip``         the evaluated policy with the lowest figure (with
                            ``best_vecnormalize.pkl``)
 ``model_card.json``        pam-train's card (algorithm, env, hyperparameters, seeds,
@@ -348,8 +350,21 @@ def _check_out(out: Path, force: bool) -> None:
 
 
 def _load(config: str | Path | None) -> TrainConfig:
-    """The PPO config, checked; ConfigError names the file."""
+    """The PPO config, checked before anything is written: every constructor argument
+    must be one of PPO's (a SAC or TD3 file is refused here, not after the folder is
+    written). :raises ConfigError: naming the file and the keys."""
+    import inspect
+
+    from stable_baselines3 import PPO
+
     cfg = load_config("ppo", DEFAULT_CONFIG if config is None else config)
+    known = set(inspect.signature(PPO.__init__).parameters) - {"self", "policy", "env"}
+    unknown = sorted(set(cfg.algo_kwargs) - known)
+    if unknown or cfg.noise is not None:
+        keys = unknown or ["noise_type"]
+        raise ConfigError(f"{cfg.path}: {', '.join(keys)} {'is' if len(keys) == 1 else 'are'}"
+                          " not PPO hyperparameters; pass a PPO config in rl-zoo3 format, "
+                          f"e.g. {DEFAULT_CONFIG}")
     return cfg
 
 
@@ -410,7 +425,7 @@ class Result:
     :param eval_s, rollout_s, gradient_s: parts of it, s
     :param setup_s: before the clock: PISMC's figure, building envs and model, the
         evaluation at 0 steps, s
-    :param env_steps: env steps trained (at the evaluation that reached, else the last)
+    :param env_steps: env steps the last scored policy was trained for (``model.zip``)
     :param target_mm: the figure to reach (PISMC's, or ``--target-mm``)
     :param pismc: PISMC's figures (None with ``--target-mm``)
     :param agent: the agent's figures at the stop (reached: the evaluation that reached)
@@ -419,6 +434,7 @@ class Result:
         ``learn`` to the end (None where ``/proc/stat`` cannot be read)
     :param cores: cores this process may run on
     :param rows: the CSV rows
+    :param evaluations: every evaluated policy's figures, by env steps (0: untrained)
     :param line: the printed result line
     """
 
@@ -440,6 +456,7 @@ class Result:
     out: str
     settings: dict[str, Any] = field(default_factory=dict)
     rows: list[dict[str, Any]] = field(default_factory=list)
+    evaluations: dict[int, Figures] = field(default_factory=dict)
     line: str = ""
 
     def as_dict(self) -> dict[str, Any]:
@@ -581,7 +598,8 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
     idle = IdleCores()
     rows: list[dict[str, Any]] = []
     scored: dict[int, Figures] = {}
-    state: dict[str, Any] = {"reached": False, "stop": "step cap", "sample": None}
+    state: dict[str, Any] = {"reached": False, "stop": "step cap", "sample": None,
+                             "trained": False, "last": 0}
 
     def checkpoint() -> Path:
         path = out / CHECKPOINTS / f"model_{model.num_timesteps}_steps.zip"
@@ -614,6 +632,7 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
                   if state["sample"] is not None and sample is not None else None)
         state["sample"] = sample
         scored[int(model.num_timesteps)] = figures
+        state.update(last=int(model.num_timesteps), trained=False)
         wall = clock.wall() if timed else 0.0
         rows.append({
             "wall_s": f"{wall:.2f}", "wall_without_eval_s": f"{wall - clock.eval_s:.2f}"
@@ -631,25 +650,31 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
         return figures
 
     class StopRule(BaseCallback):
-        """Evaluates every ``eval_freq`` steps; stops at the target or the wall cap."""
+        """Evaluates the policy at the start of a rollout once ``eval_freq`` more env
+        steps are done (the policy after the last gradient phase); stops at the target
+        (before the rollout's first step is used) or at the wall cap."""
 
         def __init__(self) -> None:
             super().__init__()
             self.next_at = eval_freq
+            self.stop_now = False
 
         def _on_rollout_start(self) -> None:
             clock.rollout_started()
-
-        def _on_rollout_end(self) -> None:
-            clock.rollout_ended()
-
-        def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_at:
                 while self.next_at <= self.num_timesteps:
                     self.next_at += eval_freq
                 if evaluate(True).figure(criterion) <= target:
                     state.update(reached=True, stop="reached")
-                    return False
+                    self.stop_now = True
+
+        def _on_rollout_end(self) -> None:
+            clock.rollout_ended()
+            state["trained"] = True  # a gradient phase follows
+
+        def _on_step(self) -> bool:
+            if self.stop_now:
+                return False
             if clock.wall() >= max_wall_s:
                 state["stop"] = "wall cap"
                 return False
@@ -659,32 +684,31 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
             clock.training_ended()
 
     evaluate(False)  # the untrained policy, before the clock: compiles the evaluation
-    rows[0]["others_cores"] = ""
     setup_s = time.perf_counter() - setup_start
     start_sample = idle.sample()
     state["sample"] = start_sample
     clock.t0 = time.perf_counter()
     try:
         model.learn(total_timesteps=total, callback=StopRule(), progress_bar=False)
-        if not state["reached"] and int(model.num_timesteps) not in scored:
-            if evaluate(True).figure(criterion) <= target:
-                state["reached"] = True  # the last policy, scored after the cap
+        if state["trained"]:  # the policy changed since it was last scored: score it
+            state["reached"] = evaluate(True).figure(criterion) <= target
     finally:
         env.close()
     wall = clock.wall()
     end_sample = idle.sample()
     others = (IdleCores.between(start_sample, end_sample)
               if start_sample is not None and end_sample is not None else None)
-    norm = model.get_vec_normalize_env()
-    model.save(out / FINAL_MODEL)
-    if norm is not None:
-        norm.save(str(out / VECNORMALIZE))
+    # model.zip is the last policy scored (the one that reached the target, if it did)
+    last = out / CHECKPOINTS / f"model_{state['last']}_steps.zip"
+    shutil.copyfile(last, out / FINAL_MODEL)
+    if stats_path_for(last).is_file():
+        shutil.copyfile(stats_path_for(last), out / VECNORMALIZE)
     best_at = min(scored, key=lambda n: (scored[n].figure(criterion), n))
     best_zip = out / CHECKPOINTS / f"model_{best_at}_steps.zip"
     shutil.copyfile(best_zip, out / BEST_MODEL)
     if stats_path_for(best_zip).is_file():
         shutil.copyfile(stats_path_for(best_zip), out / BEST_VECNORMALIZE)
-    steps = int(model.num_timesteps)
+    steps = int(state["last"])
     agent = scored[steps]
     result = Result(
         reached=bool(state["reached"]), stop=state["stop"], wall_s=wall,
@@ -697,7 +721,7 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
                   "held_out_env_seeds": list(held.seeds),
                   "held_out_kinds": list(held.kinds), "max_wall_s": max_wall_s,
                   "max_steps": total, "command": command},
-        rows=rows)
+        rows=rows, evaluations=dict(scored))
     result.line = _line(result)
     card = {
         "algorithm": "PPO", "env_id": ENV_ID, "env_kwargs": cfg.env_kwargs,
