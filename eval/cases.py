@@ -39,6 +39,7 @@ __all__ = [
     "NOMINAL_POINT",
     "STATUSES",
     "primary_metric",
+    "registered_name",
     "run_case",
     "run_cases",
     "trace_case",
@@ -64,7 +65,8 @@ between identical runs)."""
 class Case:
     """One controller on one experiment on one plant: a pure function of these fields.
 
-    :param controller: registered controller name
+    :param controller: registered controller name, or a policy family's seed label
+        ``ppo_rig@3`` (:func:`registered_name`: that shipped seed's model)
     :param experiment: experiment id
     :param point: the plant's index in its study: a Monte Carlo sample (or
         :data:`NOMINAL_POINT`) or a sweep's grid index
@@ -90,6 +92,38 @@ class Case:
         return (self.controller, self.experiment, self.point)
 
 
+def registered_name(label: str) -> str:
+    """The registered controller a case's label names: the policy family ``ppo_rig`` for
+    the label of one of its shipped seeds, ``ppo_rig@3``
+    (:func:`pam_gym.baselines.files.seed_label`; the case's overrides hold the seed's
+    ``model_path``), the label itself otherwise."""
+    fam, at, seed = label.partition("@")
+    if at and seed.isdigit():
+        from pam_gym.baselines.families import is_family
+
+        if is_family(fam):
+            return fam
+    return label
+
+
+def _spec(label: str, overrides: tuple[tuple[str, Any], ...]) -> Any:
+    """What :func:`pam_gym.eval.batched.run_jobs` and
+    :func:`pam_gym.eval.runner.run_episode` build a case's controller from: its name, or
+    for a seed's label ``ppo_rig@3`` a ``(label, factory)`` pair building
+    ``controllers.make("ppo_rig", model_path=<its shipped seed folder>, **overrides)``
+    in the process that runs the case."""
+    name = registered_name(label)
+    if name == label:
+        return label
+    from functools import partial
+
+    from pam_gym import controllers
+    from pam_gym.baselines.files import shipped_seed_folder
+
+    folder = shipped_seed_folder(name, int(label.partition("@")[2]))
+    return (label, partial(controllers.make, name, model_path=str(folder), **dict(overrides)))
+
+
 def primary_metric(experiment: str) -> str:
     """The experiment's headline error: ``max_error_mm``, or ``ss_error_mm`` for the step."""
     return "max_error_mm" if get_experiment(experiment).max_error_from_s is not None \
@@ -98,9 +132,11 @@ def primary_metric(experiment: str) -> str:
 
 def trace_case(case: Case) -> Trace:
     """The trace of a case (for figures); raises as the run does."""
-    return run_episode(case.controller, case.experiment, case.noise_seed,
+    spec = _spec(case.controller, case.overrides)
+    return run_episode(spec, case.experiment, case.noise_seed,
                        fidelity=case.lab, params=case.params, control_hz=case.control_hz,
-                       controller_overrides=dict(case.overrides))
+                       controller_overrides=dict(case.overrides) if spec == case.controller
+                       else None)
 
 
 def _status(err: Exception) -> str:
@@ -152,9 +188,15 @@ def run_cases(cases: Sequence[Case], batch_size: int | None = None) -> list[dict
             except Exception as err:  # noqa: BLE001  (recorded; the study goes on)
                 done[i] = err
         runs = [i for i in members if i not in done]
+        try:
+            spec = _spec(ctrl, overrides)
+        except Exception as err:  # noqa: BLE001  (a seed not shipped here: recorded)
+            done.update(dict.fromkeys(runs, err))
+            runs = []
         if runs:
-            outcomes = run_jobs([Job(ctrl, tuple(rigs), dict(overrides))], control_hz=hz,
-                                batch_size=batch_size or len(runs))[0]
+            job = (Job(ctrl, tuple(rigs), dict(overrides)) if spec == ctrl
+                   else Job(spec, tuple(rigs)))
+            outcomes = run_jobs([job], control_hz=hz, batch_size=batch_size or len(runs))[0]
             done.update(zip(runs, outcomes, strict=True))
         wall_s = (time.perf_counter() - start) / len(members)
         for i in members:

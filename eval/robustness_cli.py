@@ -13,7 +13,10 @@ whether the parsed arguments ask for a study, :func:`check` checks every argumen
 (nothing runs, nothing is written but the ``--out`` folder) and :func:`run` runs it. It
 uses pam-eval's ``--controller``, ``--experiments``, ``--fidelity``, ``--params``,
 ``--model``, ``--out`` (required: the cases are written there as they finish, and a
-rerun of the same command resumes), ``--plots`` and ``--progress``.
+rerun of the same command resumes), ``--plots`` and ``--progress``. A policy family
+with shipped training seeds (``--controller ppo_rig``) runs as its seeds, ``ppo_rig@0``
+... (:func:`pam_gym.eval.studies.expand_seeds`), as in a plain pam-eval; ``ppo_rig@3``
+runs one, and the report pools each family's seeds.
 
 The study flags are read as text and checked by :func:`check`, so a parser without
 pam-eval's types gives the same one-line errors: ``--study-seed`` a seed (an integer
@@ -176,8 +179,11 @@ def check(args: argparse.Namespace) -> StudyPlan:
     if address is not None and not address.strip():
         raise ValueError("--address '': an empty address; pass the Ray cluster's address "
                          "(e.g. auto or ray://host:10001), or drop --address for a local Ray")
-    validate(args.controller, getattr(args, "experiments", None), 1,
-             getattr(args, "fidelity", "lab"), getattr(args, "params", None), 1000.0)
+    from pam_gym.eval.cases import registered_name
+
+    validate(list(dict.fromkeys(registered_name(c) for c in args.controller)),
+             getattr(args, "experiments", None), 1, getattr(args, "fidelity", "lab"),
+             getattr(args, "params", None), 1000.0)
     if name == "ray":
         from pam_gym.extras import require_extra
 
@@ -188,14 +194,20 @@ def check(args: argparse.Namespace) -> StudyPlan:
 
         for ctrl, gains in gains_overrides(args.gains, args.controller).items():
             overrides.setdefault(ctrl, {}).update(gains)
+    from pam_gym.eval.studies import expand_seeds
+
+    try:  # a policy family runs as its shipped seeds, as in a plain pam-eval
+        labels, overrides = expand_seeds(args.controller, overrides)
+    except FileNotFoundError as err:
+        raise ValueError(str(err)) from None
     common = {"experiments": getattr(args, "experiments", None),
               "seed": 0 if seed is None else seed,
               "fidelity": getattr(args, "fidelity", "lab"),
               "params": getattr(args, "params", None), "controller_overrides": overrides}
     if n is not None:
-        study = monte_carlo(args.controller, n, **common)
+        study = monte_carlo(labels, n, **common)
     else:
-        study = sweep(args.controller, args.sweep, **common)
+        study = sweep(labels, args.sweep, **common)
     executor = make_executor(name, workers, address)
     return StudyPlan(study, executor, check_writable_folder(out), max_cases)
 

@@ -15,6 +15,12 @@ computes and this module how it is shown:
   distribution and "what hurts" (:func:`pam_gym.eval.study_summary.sensitivity`); sweep:
   the table.
 
+A Monte Carlo study of a policy family's training seeds (``ppo_rig@0`` ...
+``ppo_rig@4``, :func:`pam_gym.eval.studies.expand_seeds`) also gets the family's row
+pooled over its seeds (:func:`family_summary`): the median, 95th percentile and worst
+over every seed on every sampled plant (a random seed on a random plant), printed
+after the table, in ``report.md`` and in ``summary_families.csv``.
+
 Errors are in mm.
 """
 
@@ -28,7 +34,7 @@ from typing import Any
 
 import pandas as pd
 
-from pam_gym.eval.cases import primary_metric
+from pam_gym.eval.cases import NOMINAL_POINT, primary_metric, registered_name
 from pam_gym.eval.report import format_table
 from pam_gym.eval.robustness import StudyResult
 from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy
@@ -37,8 +43,8 @@ from pam_gym.eval.suite import _one_line
 from pam_gym.quantities import QUANTITIES
 from pam_gym.randomization import Relative
 
-__all__ = ["report_markdown", "results_table", "summary_frame", "summary_table",
-           "sweep_table", "write_outputs"]
+__all__ = ["family_summary", "report_markdown", "results_table", "summary_frame",
+           "summary_table", "sweep_table", "write_outputs"]
 
 
 def _fmt(v: float) -> str:
@@ -103,6 +109,39 @@ def sweep_table(frame: pd.DataFrame, study: SweepStudy, markdown: bool = False) 
     return "\n\n".join(blocks)
 
 
+def family_summary(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per policy family run as several training seeds (labels ``ppo_rig@<s>``) and
+    experiment: :func:`~pam_gym.eval.study_summary.summarize` over the cases of all its
+    seeds together (``n`` is seeds x samples), with ``n_seeds`` and, as the nominal
+    value, the median over the seeds of each one's nominal-plant value. Empty (no rows)
+    if the frame has no seed labels.
+    """
+    fam = frame["controller"].map(registered_name) if len(frame) else frame["controller"]
+    seeds = frame[fam != frame["controller"]].copy()
+    if not len(seeds):
+        return pd.DataFrame()
+    seeds["family"] = seeds["controller"].map(registered_name)
+    pooled = summarize(seeds.assign(controller=seeds["family"]))
+    nominal = seeds[(seeds["point"] == NOMINAL_POINT) & (seeds["status"] == "ok")]
+    for m in ("max_error_mm", "ss_error_mm"):
+        med = nominal.groupby(["family", "experiment"])[m].median()
+        pooled[f"{m}_nominal"] = [med.get((c, e), math.nan) for c, e in
+                                  zip(pooled["controller"], pooled["experiment"], strict=True)]
+    n_seeds = seeds.groupby("family")["controller"].nunique()
+    pooled.insert(2, "n_seeds", pooled["controller"].map(n_seeds).astype(int))
+    return pooled
+
+
+def _family_table(frame: pd.DataFrame, markdown: bool) -> str | None:
+    """The pooled rows of :func:`family_summary` as a table, or None without seeds."""
+    fams = family_summary(frame)
+    if not len(fams):
+        return None
+    return summary_table(fams.assign(controller=[
+        f"{c} ({k} seeds)" for c, k in zip(fams["controller"], fams["n_seeds"], strict=True)]),
+        markdown)
+
+
 @singledispatch
 def summary_frame(study: Study, frame: pd.DataFrame) -> pd.DataFrame:
     """What ``summary.csv`` holds for this kind of study (module docs)."""
@@ -128,9 +167,14 @@ def results_table(study: Study, frame: pd.DataFrame) -> str:
 
 @results_table.register
 def _(study: MonteCarloStudy, frame: pd.DataFrame) -> str:
-    return ("Headline errors over the sampled plants, mm (median / 95th percentile / "
+    text = ("Headline errors over the sampled plants, mm (median / 95th percentile / "
             "worst, #sample); failures left the range, diverged or raised\n"
             + summary_table(summarize(frame)))
+    pooled = _family_table(frame, False)
+    if pooled is not None:
+        text += ("\n\nEach family over its training seeds: every seed on every sampled "
+                 "plant; nominal: the seeds' median\n" + pooled)
+    return text
 
 
 @results_table.register
@@ -174,6 +218,15 @@ def _(study: MonteCarloStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> lis
              "and experiment; `xA .. xB`: factors on the nominal value.", "",
              format_table(["quantity", "nominal", "distribution"],
                           _distribution_rows(study), True), ""]
+    pooled = _family_table(frame, True)
+    if pooled is not None:
+        parts[6:6] = ["## Over training seeds", "",
+                      "Each policy family run as several training seeds, pooled: the "
+                      "statistics are over every seed on every sampled plant (`n` = seeds "
+                      "x samples: a random seed on a random plant), `nominal` is the "
+                      "seeds' median on the nominal plant, `#` the sample of the worst "
+                      "value (`summary_families.csv` holds the numbers).", "",
+                      pooled, ""]
     sens = sensitivity(frame)
     lines = []
     for (c, e), g in sens.groupby(["controller", "experiment"], sort=False):
@@ -242,7 +295,9 @@ def report_markdown(result: StudyResult, summary: pd.DataFrame | None = None,
 def write_outputs(result: StudyResult, plots: bool = True, command: str | None = None,
                   on_failure: Callable[[str], None] | None = None,
                   executor: Any = None) -> list[Path]:
-    """Write ``cases.csv``, ``summary.csv``, the PNG figures and ``report.md``.
+    """Write ``cases.csv``, ``summary.csv`` (and ``summary_families.csv`` for a Monte
+    Carlo study of training seeds, :func:`family_summary`), the PNG figures and
+    ``report.md``.
 
     :param plots: also the figures (the worst cases are re-run to get their traces)
     :param on_failure: called with a one-line message if a figure fails (default: ignored)
@@ -256,6 +311,11 @@ def write_outputs(result: StudyResult, plots: bool = True, command: str | None =
     frame.to_csv(written[0], index=False)
     summary = summary_frame(result.study, frame)
     summary.to_csv(written[1], index=False)
+    if isinstance(result.study, MonteCarloStudy):
+        fams = family_summary(frame)
+        if len(fams):
+            written.append(out / "summary_families.csv")
+            fams.to_csv(written[-1], index=False)
     images: list[Path] = []
     if plots and len(frame):
         from pam_gym.eval.robustness_plots import save_figures

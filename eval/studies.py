@@ -71,6 +71,14 @@ reached, so neither costs memory in proportion to the study's size.
 Models. A controller that loads a trained model enters the fingerprint with the SHA-256
 of each file it loads (:mod:`pam_gym.eval.model_digests`), so a model retrained at the
 same path is a different study.
+
+Training seeds. A policy family's shipped seed is a controller of its own, labelled
+``ppo_rig@3`` (:func:`pam_gym.baselines.files.seed_label`): its cases build
+``controllers.make("ppo_rig", model_path=<the seed's folder>)``
+(:func:`pam_gym.eval.cases.registered_name`), and its model enters the fingerprint as
+any other. :func:`expand_seeds` spells a family out into its shipped seeds, as
+``pam-eval --controller ppo_rig`` does (the study CLI calls it); the report pools the
+seeds of a family (:mod:`pam_gym.eval.robustness_report`).
 """
 
 from __future__ import annotations
@@ -86,7 +94,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pam_gym.eval.cases import NOMINAL_POINT, Case
+from pam_gym.eval.cases import NOMINAL_POINT, Case, registered_name
 from pam_gym.eval.model_digests import model_digests
 from pam_gym.eval.suite import validate
 from pam_gym.lab import LabConfig, resolve_fidelity
@@ -101,6 +109,7 @@ __all__ = [
     "Study",
     "SweepGrid",
     "SweepStudy",
+    "expand_seeds",
     "monte_carlo",
     "parse_sweep",
     "sweep",
@@ -166,8 +175,8 @@ class Study(ABC):
     (:func:`pam_gym.eval.model_digests.model_digests`), computed when the study is made."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "models", model_digests(self.controllers,
-                                                         self.controller_overrides))
+        object.__setattr__(self, "models", _digests(self.controllers,
+                                                    self.controller_overrides))
 
     @property
     @abstractmethod
@@ -449,6 +458,100 @@ def _check_grid(g: SweepGrid, text: str) -> None:
         raise ValueError(f"--sweep {text!r}: LO = {low:g} must be below HI = {high:g}")
 
 
+def _digests(labels: Sequence[str], overrides: Mapping[str, Mapping[str, Any]]
+             ) -> dict[str, dict[str, Any]]:
+    """:func:`~pam_gym.eval.model_digests.model_digests` by label: a policy family's
+    controller (``ppo_rig``, or a seed's ``ppo_rig@3``) is hashed as a policy of its
+    algorithm (its model zip, statistics and rate, from its ``model_path`` or else the
+    shipped folder it loads), every other name as that function hashes it."""
+    from pam_gym.baselines.families import FAMILIES
+    from pam_gym.baselines.files import shipped_model_folder
+
+    plain = [c for c in labels if registered_name(c) not in FAMILIES]
+    out = model_digests(plain, {c: overrides.get(c, {}) for c in plain})
+    for label in labels:
+        fam = FAMILIES.get(registered_name(label))
+        if fam is None:
+            continue
+        ov = dict(overrides.get(label, {}))
+        if label != fam.name:
+            ov["model_path"] = str(seed_folder(label))
+        elif "model_path" not in ov:
+            ov["model_path"] = str(shipped_model_folder(fam.name))
+        out[label] = model_digests([fam.algo], {fam.algo: ov})[fam.algo]
+    return {c: out[c] for c in labels if c in out}
+
+
+def expand_seeds(names: Sequence[str], overrides: Mapping[str, Mapping[str, Any]]
+                 | None = None) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    """The controller names with each policy family's shipped seeds spelled out, as
+    pam-eval's ``--controller`` reads them.
+
+    A family (:data:`pam_gym.baselines.families.FAMILIES`) that ships seed folders
+    (:func:`pam_gym.baselines.files.shipped_seeds`) and has no ``model_path`` override
+    becomes one label per seed, ``ppo_rig@0`` ... ``ppo_rig@4`` (each case loads its
+    seed's shipped folder, :func:`seed_folder`); every other name (a classical
+    controller, a family that ships one agent, a family given a ``model_path``, a seed
+    label ``ppo@3``) stays as it is.
+
+    :param names: controller names. :param overrides: name -> ``controllers.make``
+        overrides (a family's other overrides go to each of its seeds).
+    :return: ``(labels, overrides by label)``.
+    """
+    from pam_gym.baselines.families import FAMILIES
+    from pam_gym.baselines.files import seed_label, shipped_seeds
+
+    overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+    labels: list[str] = []
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        seeds = (shipped_seeds(name) if name in FAMILIES
+                 and "model_path" not in overrides.get(name, {}) else [])
+        if not seeds:
+            labels.append(name)
+            if name in overrides:
+                out[name] = overrides[name]
+            continue
+        for s in seeds:
+            label = seed_label(name, s)
+            labels.append(label)
+            if overrides.get(name):
+                out[label] = dict(overrides[name])
+    return labels, out
+
+
+def seed_folder(label: str) -> Any:
+    """The shipped folder of a policy family's seed label: ``ppo_rig@3`` ->
+    ``baselines/policies/ppo_rig/seed_3/`` (a ``pathlib.Path``).
+
+    :raises ValueError: not a seed label, or a seed that is not shipped (the message
+        lists the shipped ones).
+    """
+    from pam_gym.baselines.files import shipped_seed_folder
+
+    fam = registered_name(label)
+    if fam == label:
+        raise ValueError(f"{label!r} is not a policy family's seed label (e.g. ppo_rig@3)")
+    return shipped_seed_folder(fam, int(label.partition("@")[2]))
+
+
+def _check_seeds(labels: Sequence[str], overrides: Mapping[str, Mapping[str, Any]]) -> None:
+    """Every seed label (``ppo_rig@3``) names a shipped seed and has no ``model_path``.
+
+    :raises ValueError: a seed that is not shipped (the message lists the shipped ones),
+        or a seed label given a model (it loads its shipped folder; a ``model_path``
+        applies to the family).
+    """
+    for label in labels:
+        fam = registered_name(label)
+        if fam == label:
+            continue
+        seed_folder(label)
+        if "model_path" in overrides.get(label, {}):
+            raise ValueError(f"{label!r} names a shipped seed, which loads its own "
+                             f"folder; a model (--model) applies to the family {fam!r}")
+
+
 def _common(controllers, experiments, fidelity, params, control_hz, seed,
             overrides) -> dict[str, Any]:
     """The validated fields every study has, as :class:`Study` keywords."""
@@ -464,13 +567,16 @@ def _common(controllers, experiments, fidelity, params, control_hz, seed,
         if twice:  # its cases would be counted twice, and the study never complete
             raise ValueError(f"{what} {twice[0]!r} given twice to the study; list each "
                              f"{what} once")
-    ctrls, exps, plant = validate(ctrl_list, experiments, 1, fidelity, params, control_hz)
+    names = list(dict.fromkeys(registered_name(c) for c in ctrl_list))
+    _, exps, plant = validate(names, experiments, 1, fidelity, params, control_hz)
+    ctrls = ctrl_list
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"study seed = {seed!r} must be an integer >= 0")
     unknown = sorted(set(overrides or {}) - set(ctrls))
     if unknown:
         raise ValueError(f"controller overrides for {', '.join(unknown)}, which the study "
                          f"does not run ({', '.join(ctrls)})")
+    _check_seeds(ctrls, overrides or {})
     return {"controllers": tuple(ctrls), "experiments": tuple(e.id for e in exps),
             "seed": int(seed), "params": plant, "lab": resolve_fidelity(fidelity),
             "fidelity": fidelity if isinstance(fidelity, str) else "custom",
