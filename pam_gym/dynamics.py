@@ -28,6 +28,7 @@ spool is u_cmd + (u0 - u_cmd) exp(-t / tau), evaluated at the RK4 stage times.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -44,6 +45,7 @@ __all__ = [
     "advance",
     "equilibrium_pressure",
     "substeps_for",
+    "split_period",
     "max_stable_substep",
 ]
 
@@ -178,15 +180,32 @@ def substeps_for(period_s: float, p: np.ndarray | None = None) -> tuple[int, flo
     :raises ValueError: the period would need more than :data:`MAX_SUBSTEPS` sub-steps.
     """
     h_max = MAX_SUBSTEP_S if p is None else max_stable_substep(p)
-    needed = period_s / h_max - 1e-9
+    return split_period(
+        period_s, h_max, lambda: float("nan") if p is None else fastest_rate(p),
+        "Raise the mass M, lower the stiffness k, damping c or friction mu, or raise "
+        "control_hz",
+    )
+
+
+def split_period(period_s: float, h_max_s: float, rate: Callable[[], float],
+                 fix: str) -> tuple[int, float]:
+    """Number and length (s) of the fewest equal sub-steps of at most ``h_max_s`` in a period.
+
+    The one rule every fixed-step plant uses (this module's plant, the antagonistic joint
+    of :mod:`pam_gym.joint_dynamics`).
+
+    :param period_s: control period, s. :param h_max_s: longest stable sub-step, s.
+    :param rate: returns the plant's fastest mode, 1/s (called only for the error).
+    :param fix: the error's last sentence: which parameters to change.
+    :raises ValueError: the period would need more than :data:`MAX_SUBSTEPS` sub-steps.
+    """
+    needed = period_s / h_max_s - 1e-9
     if not needed <= MAX_SUBSTEPS:  # also catches nan
-        rate = float("nan") if p is None else fastest_rate(p)
         raise ValueError(
             f"this plant needs {needed:.3g} RK4 sub-steps per control period of "
-            f"{period_s * 1e3:.6g} ms (its fastest mode is {rate:.4g} 1/s, stable sub-step "
-            f"{h_max * 1e6:.3g} us), more than the cap of {MAX_SUBSTEPS}: it would run "
-            "frozen or hours slow. Raise the mass M, lower the stiffness k, damping c or "
-            "friction mu, or raise control_hz"
+            f"{period_s * 1e3:.6g} ms (its fastest mode is {rate():.4g} 1/s, stable sub-step "
+            f"{h_max_s * 1e6:.3g} us), more than the cap of {MAX_SUBSTEPS}: it would run "
+            f"frozen or hours slow. {fix}"
         )
     n = max(1, math.ceil(needed))
     return n, period_s / n

@@ -15,7 +15,15 @@ from numba import njit
 
 from pam_gym._index import L0, MU, PATM, B, C, K, M, N
 
-__all__ = ["length", "volume", "force_area", "force_area_slope", "force", "acceleration"]
+__all__ = [
+    "length",
+    "volume",
+    "force_area",
+    "force_area_slope",
+    "force",
+    "tension",
+    "acceleration",
+]
 
 
 @njit(cache=True, inline="always")
@@ -60,11 +68,27 @@ def force(x: float, pressure: float, p: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def tension(x: float, v: float, pressure: float, p: np.ndarray) -> float:
+    """The muscle's pull on its load Pg A(x) - c v - mu v Pg, N (eq 4's muscle terms).
+
+    Eq 4 without the linear rig's spring and payload: the force the muscle exerts at
+    contraction ``x`` and contraction rate ``v``, with its viscous damping and its
+    pressure-proportional friction (gauge Pg). The linear rig divides it, less k x, by M
+    (:func:`acceleration`); the antagonistic joint (:mod:`pam_gym.joint_dynamics`) takes
+    it once per muscle.
+
+    :param x: contraction, m. :param v: contraction rate, m/s.
+    :param pressure: absolute chamber pressure, Pa.
+    """
+    pg = pressure - p[PATM]
+    return pg * force_area(x, p) - p[C] * v - p[MU] * v * pg
+
+
+@njit(cache=True, inline="always")
 def acceleration(x: float, v: float, pressure: float, p: np.ndarray) -> float:
     """dv/dt = (Pg A(x) - c v - mu v Pg - k x) / M, m/s^2 (eq 4, mu-term with gauge Pg).
 
     :param x: contraction, m. :param v: contraction rate, m/s.
     :param pressure: absolute chamber pressure, Pa.
     """
-    pg = pressure - p[PATM]
-    return (pg * force_area(x, p) - p[C] * v - p[MU] * v * pg - p[K] * x) / p[M]
+    return (tension(x, v, pressure, p) - p[K] * x) / p[M]
