@@ -23,6 +23,12 @@ key                   meaning
 ``vec_env_wrapper``   only :data:`NATIVE_WRAPPER`, rl-zoo3's way to train on the native
                       vector env (:mod:`pam_gym.baselines.vec_env`); pam-train uses that
                       env anyway unless ``--vec-env dummy``
+``env_wrapper``       only :data:`RESIDUAL_WRAPPER` with its arguments ``bound_v``,
+                      ``policy_hz``, ``error_integral``: the residual policy on PISMC
+                      (:mod:`pam_gym.baselines.residual`, ``pismc_ppo.yml``); ``env_kwargs``
+                      are then the loop-rate env's (1 kHz, without ``error_integral``),
+                      and pam-train trains on
+                      :class:`pam_gym.baselines.vec_env.ResidualVecEnv`
 ====================  ===================================================================
 
 Everything else goes to the SB3 algorithm's constructor unchanged.
@@ -45,12 +51,14 @@ __all__ = [
     "ENV_ID",
     "HYPERPARAMS_DIR",
     "NATIVE_WRAPPER",
+    "RESIDUAL_WRAPPER",
     "ConfigError",
     "TrainConfig",
     "default_config_path",
     "load_config",
     "parse_config",
     "policy_hz_of",
+    "residual_of_wrapper",
 ]
 
 #: The SB3 algorithms pam-train trains (``--algo``). The names of the shipped agents
@@ -61,14 +69,16 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 #: Keys that are not constructor arguments of the SB3 algorithm (handled here).
 _ZOO_KEYS = {"n_timesteps", "n_envs", "env_kwargs", "normalize", "noise_type", "noise_std",
-             "policy", "policy_kwargs", "vec_env_wrapper"}
+             "policy", "policy_kwargs", "vec_env_wrapper", "env_wrapper"}
 #: rl-zoo3 keys this trainer does not implement.
-_UNSUPPORTED = {"env_wrapper", "frame_stack", "callback", "monitor_kwargs",
+_UNSUPPORTED = {"frame_stack", "callback", "monitor_kwargs",
                 "replay_buffer_class", "replay_buffer_kwargs"}
 #: The one ``vec_env_wrapper`` a config may name: rl-zoo3 then trains on the native
 #: vector env (:func:`pam_gym.baselines.vec_env.native_vec_env`).
 NATIVE_WRAPPER = "pam_gym.baselines.vec_env.native_vec_env"
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
+#: The one ``env_wrapper`` a config may name: the residual policy on PISMC.
+RESIDUAL_WRAPPER = "pam_gym.baselines.residual.PISMCResidual"
 
 
 class ConfigError(ValueError):
@@ -92,6 +102,9 @@ class TrainConfig:
     :param noise: ``(noise_type, noise_std)`` or None.
     :param native_wrapper: the file names :data:`NATIVE_WRAPPER` as rl-zoo3's
         ``vec_env_wrapper`` (it asks for the native vector env).
+    :param residual: the residual's settings
+        (:class:`pam_gym.baselines.residual.ResidualSpec`) when the file names
+        :data:`RESIDUAL_WRAPPER` as ``env_wrapper``, else None.
     """
 
     algo: str
@@ -106,11 +119,40 @@ class TrainConfig:
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     noise: tuple[str, float] | None = None
     native_wrapper: bool = False
+    residual: Any = None
 
     @property
     def policy_hz(self) -> float:
-        """The agent's control rate, Hz (:func:`policy_hz_of` its ``env_kwargs``)."""
+        """The agent's control rate, Hz: the residual's, else :func:`policy_hz_of` its
+        ``env_kwargs``."""
+        if self.residual is not None:
+            return self.residual.policy_hz
         return policy_hz_of(self.env_kwargs)
+
+    @property
+    def error_integral(self) -> bool:
+        """Whether the agent's observation has the error integral."""
+        if self.residual is not None:
+            return self.residual.error_integral
+        return bool(self.env_kwargs.get("error_integral", False))
+
+    @property
+    def family(self) -> str:
+        """The policy family the config trains (:mod:`pam_gym.baselines.families`): the
+        residual family of its algorithm, else the algorithm.
+
+        :raises ConfigError: a residual of an algorithm no family has.
+        """
+        if self.residual is None:
+            return self.algo
+        from pam_gym.baselines.families import FAMILIES
+
+        for fam in FAMILIES.values():
+            if fam.algo == self.algo and fam.residual_on == self.residual.base:
+                return fam.name
+        raise ConfigError(f"{self.path}: no policy family is a residual {self.algo.upper()} "
+                          f"on {self.residual.base!r}; train it with --algo "
+                          + ", ".join(f.algo for f in FAMILIES.values() if f.is_residual))
 
 
 def policy_hz_of(env_kwargs: dict[str, Any]) -> float:
@@ -123,6 +165,42 @@ def policy_hz_of(env_kwargs: dict[str, Any]) -> float:
     from pam_gym.env import PAMTrackEnv
 
     return float(inspect.signature(PAMTrackEnv).parameters["control_hz"].default)
+
+
+def residual_of_wrapper(wrapper: Any, where: str) -> Any:
+    """The residual's settings from a config's ``env_wrapper`` (rl-zoo3's forms: the
+    name, ``{name: kwargs}``, or a list of one of them), checked.
+
+    :raises ConfigError: another wrapper, several, or bad arguments (a bound outside
+        (0, 2.5] V, ...).
+    """
+    entries = wrapper if isinstance(wrapper, list) else [wrapper]
+    if len(entries) != 1:
+        raise ConfigError(f"{where}: env_wrapper lists {len(entries)} wrappers; pam-train "
+                          f"takes only {RESIDUAL_WRAPPER!r}")
+    entry = entries[0]
+    if isinstance(entry, str):
+        name, kwargs = entry, {}
+    elif isinstance(entry, dict) and len(entry) == 1:
+        ((name, kwargs),) = entry.items()
+        kwargs = kwargs or {}
+    else:
+        name, kwargs = repr(entry), None
+    if name != RESIDUAL_WRAPPER or not isinstance(kwargs, dict):
+        raise ConfigError(f"{where}: env_wrapper = {wrapper!r}; pam-train takes only "
+                          f"{RESIDUAL_WRAPPER!r} (the residual policy on PISMC) with its "
+                          "arguments bound_v, policy_hz, error_integral")
+    from pam_gym.baselines.residual import ResidualSpec
+
+    unknown = sorted(set(kwargs) - {"bound_v", "policy_hz", "error_integral"})
+    if unknown:
+        raise ConfigError(f"{where}: env_wrapper {RESIDUAL_WRAPPER} has unknown "
+                          f"argument(s) {', '.join(unknown)}; valid: bound_v, policy_hz, "
+                          "error_integral")
+    try:
+        return ResidualSpec(**kwargs)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{where}: env_wrapper {RESIDUAL_WRAPPER}: {err}") from None
 
 
 def default_config_path(algo: str) -> Path:
@@ -215,6 +293,23 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
     if wrapper is not None and wrapper != NATIVE_WRAPPER:
         raise ConfigError(f"{path}: vec_env_wrapper = {wrapper!r}; pam-train takes only "
                           f"{NATIVE_WRAPPER!r} (the native vector env) or none")
+    residual = None
+    if hp.get("env_wrapper") is not None:
+        residual = residual_of_wrapper(hp["env_wrapper"], path)
+        if wrapper is not None:
+            raise ConfigError(f"{path}: env_wrapper (the residual) and vec_env_wrapper "
+                              "together: the native vector env would drop the residual; "
+                              "drop vec_env_wrapper (pam-train trains the residual on its "
+                              "own native vector env)")
+        if env_kwargs.get("error_integral"):
+            raise ConfigError(f"{path}: env_kwargs.error_integral is true, but PISMC reads "
+                              "the env's nine-field observation; give the policy the "
+                              "integral with the env_wrapper's error_integral: true instead")
+        loop_hz = policy_hz_of(env_kwargs)
+        ratio = loop_hz / residual.policy_hz
+        if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
+            raise ConfigError(f"{path}: the env's control_hz {loop_hz:g} is not an integer "
+                              f"multiple of the residual's policy_hz {residual.policy_hz:g}")
     algo_kwargs = {k: v for k, v in hp.items() if k not in _ZOO_KEYS}
     if "train_freq" in algo_kwargs and isinstance(algo_kwargs["train_freq"], list):
         algo_kwargs["train_freq"] = tuple(algo_kwargs["train_freq"])
@@ -232,7 +327,7 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
                        n_envs=n_envs, env_kwargs=env_kwargs, normalize=normalize,
                        policy=str(hp.get("policy", "MlpPolicy")), policy_kwargs=policy_kwargs,
                        algo_kwargs=algo_kwargs, noise=noise,
-                       native_wrapper=wrapper is not None)
+                       native_wrapper=wrapper is not None, residual=residual)
 
 
 def linear_schedule(x0: float):  # noqa: ANN201 - SB3 takes any callable

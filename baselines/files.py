@@ -41,7 +41,11 @@ module of its saved policy class), so a SAC zip cannot be loaded as TD3.
 Whether the training env's observation had the error integral (``env_kwargs``
 ``error_integral: true``, :mod:`pam_gym.observation`) is read from the same card or
 config (:attr:`PolicyFiles.error_integral`), so the policy controller rebuilds the
-observation the agent was trained on; a bare zip's observation shape tells it.
+observation the agent was trained on; a bare zip's observation shape tells it. A
+residual policy (``pismc+ppo``, :mod:`pam_gym.baselines.residual`) has its settings in
+the card's ``residual`` (or, while training and under rl-zoo3, in the config's
+``env_wrapper``): :attr:`PolicyFiles.residual`, its ``policy_hz`` the rate and its
+``error_integral`` the observation's.
 
 The naming functions here (:func:`stats_path_for`, :func:`interrupted_checkpoint`) are
 the ones ``pam-train`` saves with, so whatever it writes this module finds.
@@ -107,15 +111,20 @@ class PolicyFiles:
     :param layout: ``pam-train``, ``rl-zoo3`` or ``zip`` (nothing known beside it).
     :param card: the pam-train model card, or {}.
     :param error_integral: whether its training env's observation had the error integral
-        (``env_kwargs`` ``error_integral``), or None if nothing beside the zip says (then
-        the model's observation shape tells, :mod:`pam_gym.baselines.policy`).
+        (``env_kwargs`` ``error_integral``, or the residual's), or None if nothing beside
+        the zip says (then the model's observation shape tells,
+        :mod:`pam_gym.baselines.policy`).
+    :param residual: a residual policy's settings (the card's ``residual``, as a dict),
+        or None.
     """
 
     def __init__(self, model: Path, vecnormalize: Path | None, algo: str | None,
                  policy_hz: float, layout: str = "zip",
                  card: dict[str, Any] | None = None,
-                 error_integral: bool | None = None) -> None:
+                 error_integral: bool | None = None,
+                 residual: dict[str, Any] | None = None) -> None:
         self.error_integral = error_integral
+        self.residual = residual
         self.model = model
         self.vecnormalize = vecnormalize
         self.algo = algo
@@ -331,10 +340,19 @@ class _Evidence:
     def __init__(self, layout: str, source: str, policy_hz: float | None,
                  norm_obs: bool | None, stats: Path | None, algo: str | None = None,
                  card: dict[str, Any] | None = None,
-                 env_kwargs: dict[str, Any] | None = None) -> None:
+                 env_kwargs: dict[str, Any] | None = None,
+                 residual: dict[str, Any] | None = None) -> None:
         self.layout, self.source = layout, source
-        self.error_integral = (None if env_kwargs is None
-                               else _error_integral_of(env_kwargs, source))
+        self.residual = residual
+        if residual is not None:
+            if not isinstance(residual, dict):
+                raise ValueError(f"{source!r}: residual = {residual!r} is not a mapping")
+            self.error_integral: bool | None = _error_integral_of(residual, source)
+            if residual.get("policy_hz") is not None:
+                policy_hz = float(residual["policy_hz"])
+        else:
+            self.error_integral = (None if env_kwargs is None
+                                   else _error_integral_of(env_kwargs, source))
         self.policy_hz, self.norm_obs, self.stats = policy_hz, norm_obs, stats
         self.algo, self.card = algo, card or {}
 
@@ -366,7 +384,7 @@ def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
             norm = _norm_obs(card.get("normalize"), str(card_path))
             return _Evidence("pam-train", str(card_path), None if hz is None else float(hz),
                              norm, stats, str(card.get("algorithm", "")).lower() or None, card,
-                             card.get("env_kwargs") or {})
+                             card.get("env_kwargs") or {}, card.get("residual"))
     for folder in folders:
         cfg_path = folder / CONFIG
         if cfg_path.is_file():  # a pam-train run still training: its copy of the config
@@ -381,7 +399,8 @@ def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
                 raise ValueError(str(err)) from None
             return _Evidence("pam-train", str(cfg_path), cfg.policy_hz,
                              cfg.normalize is not None and cfg.normalize.get("norm_obs", True),
-                             stats, env_kwargs=cfg.env_kwargs)
+                             stats, env_kwargs=cfg.env_kwargs,
+                             residual=None if cfg.residual is None else cfg.residual.as_dict())
     return None
 
 
@@ -407,8 +426,17 @@ def _zoo_evidence(zip_path: Path) -> _Evidence | None:
         stats = own
     algo = str(args.get("algo", "")).lower() or None
     source = str(params / CONFIG) if (params / CONFIG).is_file() else str(params / "args.yml")
+    residual = None
+    if config.get("env_wrapper") is not None:  # rl-zoo3 trained the residual wrapper
+        from pam_gym.baselines.config import ConfigError, residual_of_wrapper
+
+        try:
+            spec = residual_of_wrapper(config["env_wrapper"], source)
+        except ConfigError as err:
+            raise ValueError(str(err)) from None
+        residual = spec.as_dict()
     return _Evidence("rl-zoo3", source, policy_hz_of(env_kwargs), norm, stats, algo,
-                     env_kwargs=env_kwargs)
+                     env_kwargs=env_kwargs, residual=residual)
 
 
 def _model_zip(path: Path) -> Path:
@@ -523,4 +551,5 @@ def find_policy_files(model_path: str | Path, policy_hz: float | None = None,
                              "(pam-eval: --vecnormalize)")
         if not stats.is_file():
             raise FileNotFoundError(f"vecnormalize {str(stats)!r} does not exist")
-    return PolicyFiles(zip_path, stats, algo, hz, ev.layout, ev.card, ev.error_integral)
+    return PolicyFiles(zip_path, stats, algo, hz, ev.layout, ev.card, ev.error_integral,
+                       ev.residual)

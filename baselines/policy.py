@@ -1,5 +1,11 @@
 """A trained SB3 policy as a controller: ``controllers.make("sac")`` and friends.
 
+Every policy family of :data:`pam_gym.baselines.families.FAMILIES` (``ppo``, ``sac``,
+``td3``, ``ppo_rig``, ``pismc+ppo``, ...) is registered with a factory of this module
+(:func:`make_policy`; ``make_<family>`` by name); the residual family builds
+:class:`pam_gym.baselines.residual.ResidualController`, which reuses all of this with
+PISMC underneath.
+
 The agents act at ``policy_hz`` (100 Hz for the shipped ones, see
 ``baselines/hyperparams``), but the evaluation harness runs every controller at the
 rig's 1 kHz. :class:`PolicyController` therefore DECIMATES: with
@@ -22,7 +28,8 @@ error_integral  only for an agent trained with ``error_integral=True``: the cont
                 scaled by 0.1 mm s as the env does (:mod:`pam_gym.observation`)
 ==============  =========================================================================
 
-so the policy sees its training distribution. At ideal fidelity the rebuilt observations
+so the policy sees its training distribution (:class:`PolicyObservation` rebuilds it,
+per rig; the residual policy reuses it). At ideal fidelity the rebuilt observations
 equal those of a ``policy_hz`` env to float32 precision (``tests/test_baselines.py``).
 The controller reads nothing but the observations passed to :meth:`act` or
 :meth:`act_batch`.
@@ -37,9 +44,10 @@ actor agrees with ``model.predict`` to float32 rounding (``tests/test_baselines.
 
 A model is found from ``model_path`` by :func:`pam_gym.baselines.files.find_policy_files`:
 a pam-train run folder or one of its zips (final, best, periodic or interrupted
-checkpoint), a shipped folder ``baselines/policies/<algo>/`` (the default), an rl-zoo3
-run folder ``logs/<algo>/PAM-Track-v0_<n>/``, or a bare SB3 zip with ``policy_hz`` and
-``vecnormalize`` given. Everything is checked when the controller is built (the files,
+checkpoint), a shipped folder ``baselines/policies/<family>/`` or one of its seeds
+``<family>/seed_<s>/`` (the default: the family's own agent, else its lowest seed), an
+rl-zoo3 run folder ``logs/<algo>/PAM-Track-v0_<n>/``, or a bare SB3 zip with
+``policy_hz`` and ``vecnormalize`` given. Everything is checked when the controller is built (the files,
 the algorithm in the zip, the statistics of a model trained with ``VecNormalize``), so a
 bad model fails before an episode runs. Building one needs the ``rl`` extra
 (:func:`pam_gym.extras.require_extra`).
@@ -139,13 +147,14 @@ class PolicyController:
                              f"{self.files.algo})")
         self.policy_hz = self.files.policy_hz
         self.deterministic = bool(deterministic)
-        self.model = _load_model(algo, self.files.model)
-        #: whether the agent sees the error integral (a tenth field it rebuilds itself)
-        self.error_integral = _error_integral(self.model, self.files)
-        self._obs_size = observation_size(self.error_integral)
+        sizes = self.observation_sizes()
+        self.model = _load_model(algo, self.files.model, sizes)
+        #: whether the agent sees the error integral (a field it rebuilds itself)
+        self.error_integral = _error_integral(self.model, self.files, sizes)
+        self._obs_size = int(self.model.observation_space.shape[0])
         #: the compiled deterministic actor, or None (then ``model.predict`` row by row)
         self.actor = compile_actor(self.model) if self.deterministic else None
-        self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize)
+        self.obs_rms, self._clip_obs, self._eps = _load_stats(self.files.vecnormalize, sizes)
         if self.obs_rms is not None and np.shape(self.obs_rms.mean) != (self._obs_size,):
             raise ValueError(f"the statistics {str(self.files.vecnormalize)!r} are for "
                              f"observations of shape {np.shape(self.obs_rms.mean)}, the model "
@@ -155,15 +164,22 @@ class PolicyController:
         self.dt_s: float | None = None
         self.decimation = 1
         self.u_max_v = 2.5
+        self._low, self._high = -1.0, 1.0  # the action space's, set again at each reset
         #: number of rigs of the last reset_batch (1 after reset)
         self.n = 0
         #: the last observation of each rig given to the policy (before normalisation),
         #: float32 (n, 9)
-        self.policy_obs = np.zeros((0, OBS_SIZE), np.float32)
+        self.policy_obs = np.zeros((0, self._obs_size), np.float32)
         self.decisions = 0
         self._k = 0
-        self._x_last = np.zeros(0)
+        self._rebuild = PolicyObservation(self.error_integral,
+                                          self._obs_size - observation_size(self.error_integral))
         self._action = np.zeros((0, 1), np.float32)
+
+    def observation_sizes(self) -> dict[int, bool]:
+        """The observation lengths a model of this controller may take -> whether that
+        length has the error integral: 9 -> False, 10 -> True."""
+        return {OBS_SIZE: False, observation_size(True): True}
 
     # --- the protocols ------------------------------------------------------------------
     def reset_batch(self, n: int, *, dt_s: float, observation_space: gym.spaces.Box,
@@ -193,9 +209,8 @@ class PolicyController:
         self.n = n
         self._k = 0
         self.decisions = 0
-        self._x_last = np.zeros(n)
+        self._rebuild.reset(n, decimation * dt_s)
         self._action = np.zeros((n, 1), np.float32)
-        self._integral = np.zeros(n)
         self.policy_obs = np.zeros((n, self._obs_size), np.float32)
 
     def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
@@ -225,25 +240,7 @@ class PolicyController:
     # --- internals --------------------------------------------------------------------
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self._k % self.decimation == 0:
-            obs = obs.astype(np.float32, copy=False)
-            x = obs[:, OBS_X_MEAS].astype(np.float64) * OBS_SCALES[OBS_X_MEAS]
-            p_obs = np.zeros((self.n, self._obs_size), np.float32)
-            p_obs[:, :OBS_SIZE] = obs
-            period = self.decimation * self.dt_s
-            if self.decisions == 0:
-                v = np.zeros(self.n)
-                self._integral = np.zeros(self.n)
-            else:
-                v = (x - self._x_last) / period / OBS_SCALES[OBS_V_MEAS]
-                e = obs[:, OBS_ERROR_MEAS].astype(np.float64) * OBS_SCALES[OBS_ERROR_MEAS]
-                self._integral = np.clip(self._integral + e * period, -ERROR_INTEGRAL_LIMIT,
-                                         ERROR_INTEGRAL_LIMIT)
-            if self.error_integral:
-                p_obs[:, OBS_ERROR_INTEGRAL] = self._integral / ERROR_INTEGRAL_SCALE
-            bound = OBS_BOUNDS[OBS_V_MEAS]
-            p_obs[:, OBS_V_MEAS] = np.clip(v, -bound, bound)
-            p_obs[:, OBS_U_PREV] = self._action[:, 0]
-            self._x_last = x
+            p_obs = self._rebuild.rebuild(obs, self._action[:, 0])
             self.policy_obs = p_obs
             self.decisions += 1
             try:
@@ -285,7 +282,68 @@ class PolicyController:
                 f"model={str(self.files.model)!r}, policy_hz={self.policy_hz:g})")
 
 
-def _load_model(algo: str, path: Path) -> Any:
+class PolicyObservation:
+    """The observation a ``policy_hz`` env would give at a decision, rebuilt per rig from
+    the loop-rate observation (the module table), for the plain policies and the residual
+    one (:mod:`pam_gym.baselines.residual`, which appends PISMC's command).
+
+    :param error_integral: add the error integral (the controller's own running sum).
+    :param extra: trailing fields the caller fills (0, or 1 for the residual), zero here.
+    """
+
+    def __init__(self, error_integral: bool, extra: int = 0) -> None:
+        self.error_integral = bool(error_integral)
+        self.size = observation_size(self.error_integral) + int(extra)
+        self.period = 0.0
+        self._x_last = np.zeros(0)
+        self._integral = np.zeros(0)
+        self._fresh = np.zeros(0, dtype=bool)
+
+    def reset(self, n: int, period_s: float) -> None:
+        """Start n rigs' episodes; ``period_s`` is the policy's period, s."""
+        self.period = float(period_s)
+        self._x_last = np.zeros(n)
+        self._integral = np.zeros(n)
+        self._fresh = np.ones(n, dtype=bool)
+
+    def reset_rows(self, rows: np.ndarray) -> None:
+        """Start new episodes on some rigs only."""
+        self._x_last[rows] = 0.0
+        self._integral[rows] = 0.0
+        self._fresh[rows] = True
+
+    def rebuild(self, obs: np.ndarray, u_prev: np.ndarray,
+                rows: np.ndarray | None = None) -> np.ndarray:
+        """The policy's observations at a decision: (m, size) float32.
+
+        :param obs: the loop-rate observations (m, 9) of the ``rows`` (default all).
+        :param u_prev: each rig's previous policy action (m,) (0 at its first decision).
+        """
+        sel = slice(None) if rows is None else rows
+        obs = obs.astype(np.float32, copy=False)
+        x = obs[:, OBS_X_MEAS].astype(np.float64) * OBS_SCALES[OBS_X_MEAS]
+        p_obs = np.zeros((obs.shape[0], self.size), np.float32)
+        p_obs[:, :OBS_SIZE] = obs
+        period = self.period
+        fresh = self._fresh[sel]
+        v = (x - self._x_last[sel]) / period / OBS_SCALES[OBS_V_MEAS]
+        e = obs[:, OBS_ERROR_MEAS].astype(np.float64) * OBS_SCALES[OBS_ERROR_MEAS]
+        integral = np.clip(self._integral[sel] + e * period, -ERROR_INTEGRAL_LIMIT,
+                           ERROR_INTEGRAL_LIMIT)
+        v = np.where(fresh, 0.0, v)  # 0 at a rig's first decision
+        integral = np.where(fresh, 0.0, integral)
+        if self.error_integral:
+            p_obs[:, OBS_ERROR_INTEGRAL] = integral / ERROR_INTEGRAL_SCALE
+        bound = OBS_BOUNDS[OBS_V_MEAS]
+        p_obs[:, OBS_V_MEAS] = np.clip(v, -bound, bound)
+        p_obs[:, OBS_U_PREV] = u_prev
+        self._integral[sel] = integral
+        self._x_last[sel] = x
+        self._fresh[sel] = False
+        return p_obs
+
+
+def _load_model(algo: str, path: Path, sizes: dict[int, bool] | None = None) -> Any:
     from stable_baselines3 import PPO, SAC, TD3
 
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
@@ -295,17 +353,20 @@ def _load_model(algo: str, path: Path) -> Any:
         raise ValueError(f"cannot load {str(path)!r} as a {algo.upper()} model: "
                          f"{type(err).__name__}: {' '.join(str(err).split())}") from None
     shape = getattr(model.observation_space, "shape", None)
-    if shape not in ((OBS_SIZE,), (observation_size(True),)):
+    if sizes is None:  # a plain policy's
+        sizes = {OBS_SIZE: False, observation_size(True): True}
+    if shape not in {(k,) for k in sizes}:
+        without, with_ = (k for k, v in sorted(sizes.items(), key=lambda kv: kv[1]))
         raise ValueError(f"{str(path)!r} was trained on observations of shape {shape}; "
-                         f"PAM-Track-v0 gives ({OBS_SIZE},), or ({observation_size(True)},) "
-                         "with error_integral=True")
+                         f"this controller gives ({without},), or ({with_},) with "
+                         "error_integral=True")
     return model
 
 
-def _error_integral(model: Any, files: Any) -> bool:
+def _error_integral(model: Any, files: Any, sizes: dict[int, bool]) -> bool:
     """Whether the model sees the error integral: its observation shape, checked against
     what its files say (:attr:`pam_gym.baselines.files.PolicyFiles.error_integral`)."""
-    has = model.observation_space.shape == (observation_size(True),)
+    has = sizes[model.observation_space.shape[0]]
     if files.error_integral is not None and files.error_integral != has:
         said = "with" if files.error_integral else "without"
         raise ValueError(f"{str(files.model)!r} takes observations of shape "
@@ -315,7 +376,7 @@ def _error_integral(model: Any, files: Any) -> bool:
     return has
 
 
-def _load_stats(path: Path | None) -> tuple[Any, float, float]:
+def _load_stats(path: Path | None, sizes: dict[int, bool]) -> tuple[Any, float, float]:
     """(obs_rms or None, clip_obs, epsilon) from a pickled ``VecNormalize``."""
     if path is None:
         return None, math.inf, 0.0
@@ -330,10 +391,10 @@ def _load_stats(path: Path | None) -> tuple[Any, float, float]:
                          "statistics")
     if not getattr(vn, "norm_obs", False):
         return None, math.inf, 0.0
-    if np.shape(vn.obs_rms.mean) not in ((OBS_SIZE,), (observation_size(True),)):
+    if np.shape(vn.obs_rms.mean) not in {(k,) for k in sizes}:
         raise ValueError(f"the statistics {str(path)!r} are for observations of shape "
-                         f"{np.shape(vn.obs_rms.mean)}; PAM-Track-v0 gives ({OBS_SIZE},), "
-                         f"or ({observation_size(True)},) with error_integral=True")
+                         f"{np.shape(vn.obs_rms.mean)}; this controller's are "
+                         + " or ".join(f"({k},)" for k in sorted(sizes)))
     return vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
 
 

@@ -14,6 +14,14 @@ family only, never on the five evaluation experiments; every ``--eval-freq`` ste
 scored deterministically on a fixed set of HELD-OUT random references (env seeds
 10000, 10001, ..., disjoint from the training envs' seeds ``seed .. seed + n_envs - 1``).
 
+A config whose ``env_wrapper`` is the residual on PISMC (``baselines/hyperparams/
+pismc_ppo.yml``, :mod:`pam_gym.baselines.residual`) trains the ``pismc+ppo`` family:
+its envs are :class:`pam_gym.baselines.vec_env.ResidualVecEnv` (``--vec-env dummy``: a
+``DummyVecEnv`` of :class:`pam_gym.baselines.residual.PISMCResidual` envs, the same
+numbers), its held-out scores come from the same wrapper, and its model card records
+``family`` and ``residual`` (bound, base controller and gains, policy rate, error
+integral), from which ``controllers.make("pismc+ppo", model_path=RUN)`` rebuilds it.
+
 The training envs are :class:`pam_gym.baselines.vec_env.NativeVecEnv` (the native vector
 env as an SB3 ``VecEnv``, in a ``VecMonitor``): one compiled step for all ``n_envs``
 envs. ``--vec-env dummy`` trains on SB3's ``DummyVecEnv`` of scalar envs (each in a
@@ -336,7 +344,13 @@ def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noq
 
     import pam_gym  # noqa: F401 - registers the env
 
-    if vec_env == "native":
+    residual = None if cfg.residual is None else _residual_kwargs(cfg)
+    if vec_env == "native" and residual is not None:
+        from pam_gym.baselines.vec_env import make_residual_vec_env
+
+        venv = make_residual_vec_env(cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs,
+                                     residual=residual)
+    elif vec_env == "native":
         from pam_gym.baselines.vec_env import make_native_vec_env
 
         venv = make_native_vec_env(cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
@@ -345,7 +359,7 @@ def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noq
         from stable_baselines3.common.env_util import make_vec_env
 
         def factory(**kwargs: Any) -> gym.Env:
-            return gym.make(ENV_ID, disable_env_checker=True, **kwargs)
+            return _make_env(kwargs, residual)
 
         venv = make_vec_env(factory, n_envs=cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
     else:
@@ -355,21 +369,44 @@ def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noq
     return venv
 
 
-def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
-                    normalizer: Any = None) -> dict[str, float]:
-    """Deterministic episodes on the held-out random references (seeds 10000, ...).
+def _residual_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    """The residual wrapper's arguments of a residual config."""
+    spec = cfg.residual
+    return {"bound_v": spec.bound_v, "policy_hz": spec.policy_hz,
+            "error_integral": spec.error_integral}
 
-    :param model: an SB3 model. :param env_kwargs: the training env's kwargs.
-    :param n_episodes: number of references. :param normalizer: a ``VecNormalize`` whose
-        observation statistics the model expects, or None.
-    :return: ``mean_return``, ``mean_abs_error_mm`` (over all steps) and
-        ``max_error_mm`` (worst |x - x_D| after the first second of each episode).
-    """
+
+def _make_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None = None) -> Any:
+    """One training env: ``PAM-Track-v0``, in the residual wrapper when ``residual``
+    holds its arguments (:class:`pam_gym.baselines.residual.PISMCResidual`)."""
     import gymnasium as gym
 
     import pam_gym  # noqa: F401
 
     env = gym.make(ENV_ID, disable_env_checker=True, **env_kwargs)
+    if residual is not None:
+        from pam_gym.baselines.residual import PISMCResidual
+
+        env = PISMCResidual(env, **residual)
+    return env
+
+
+def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
+                    normalizer: Any = None,
+                    residual: dict[str, Any] | None = None) -> dict[str, float]:
+    """Deterministic episodes on the held-out random references (seeds 10000, ...).
+
+    :param model: an SB3 model. :param env_kwargs: the training env's kwargs.
+    :param n_episodes: number of references. :param normalizer: a ``VecNormalize`` whose
+        observation statistics the model expects, or None.
+    :param residual: the residual wrapper's arguments for a residual policy, or None.
+    :return: ``mean_return``, ``mean_abs_error_mm`` (over all policy steps) and
+        ``max_error_mm`` (worst |x - x_D| after the first second of each episode), at
+        the policy's rate.
+    """
+    if residual is not None:
+        return _residual_held_out(model, env_kwargs, n_episodes, normalizer, residual)
+    env = _make_env(env_kwargs, residual)
     returns, abs_err, max_err = [], [], []
     try:
         for i in range(n_episodes):
@@ -391,6 +428,48 @@ def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
             max_err.append(float(late.max()) if late.size else float(e.max()))
     finally:
         env.close()
+    return {"mean_return": float(np.mean(returns)),
+            "mean_abs_error_mm": float(np.mean(abs_err)),
+            "max_error_mm": float(np.mean(max_err))}
+
+
+def _residual_held_out(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
+                       normalizer: Any, residual: dict[str, Any]) -> dict[str, float]:
+    """:func:`held_out_scores` of a residual policy: the same references (env i seeded
+    ``HELD_OUT_SEED + i``, as a scalar env reset with that seed) run as one
+    :class:`pam_gym.baselines.vec_env.ResidualVecEnv`, each env for one episode, the
+    policy deciding for all at once. ``model=None`` scores PISMC alone (no correction)."""
+    from pam_gym.baselines.vec_env import ResidualVecEnv
+
+    venv = ResidualVecEnv(n_episodes, **residual, **env_kwargs)
+    venv.seed(HELD_OUT_SEED)
+    obs = venv.reset()
+    returns = np.zeros(n_episodes)
+    running = np.ones(n_episodes, dtype=bool)
+    errs: list[list[float]] = [[] for _ in range(n_episodes)]
+    ts: list[list[float]] = [[] for _ in range(n_episodes)]
+    try:
+        while running.any():
+            if model is None:
+                action = np.zeros((n_episodes, 1), np.float32)
+            else:
+                o = normalizer.normalize_obs(obs) if normalizer is not None else obs
+                action, _ = model.predict(o, deterministic=True)
+            obs, r, dones, infos = venv.step(action)
+            for i in np.flatnonzero(running):
+                returns[i] += float(r[i])
+                errs[i].append(abs(infos[i]["x"] - infos[i]["x_ref"]))
+                ts[i].append(infos[i]["t"])
+                if dones[i]:
+                    running[i] = False
+    finally:
+        venv.close()
+    abs_err, max_err = [], []
+    for e_m, t in zip(errs, ts, strict=True):
+        e = np.asarray(e_m) * 1e3
+        abs_err.append(float(e.mean()))
+        late = e[np.asarray(t) >= 1.0]
+        max_err.append(float(late.max()) if late.size else float(e.max()))
     return {"mean_return": float(np.mean(returns)),
             "mean_abs_error_mm": float(np.mean(abs_err)),
             "max_error_mm": float(np.mean(max_err))}
@@ -428,7 +507,8 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
 
         def evaluate(self) -> None:
             norm = self.model.get_vec_normalize_env()
-            s = held_out_scores(self.model, cfg.env_kwargs, eval_episodes, norm)
+            s = held_out_scores(self.model, cfg.env_kwargs, eval_episodes, norm,
+                                None if cfg.residual is None else _residual_kwargs(cfg))
             self.last = s
             _append_eval(self.path, self.num_timesteps, time.perf_counter() - t0, s)
             for k, v in s.items():
@@ -596,13 +676,17 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     cbs = _callbacks(out, cfg, eval_freq, eval_episodes, checkpoint_freq, total, progress, t0)
     held = cbs[1]
     card: dict[str, Any] = {
-        "algorithm": algo.upper(), "env_id": ENV_ID, "env_kwargs": cfg.env_kwargs,
+        "algorithm": algo.upper(), "family": cfg.family, "env_id": ENV_ID,
+        "env_kwargs": cfg.env_kwargs,
+        "residual": None if cfg.residual is None else cfg.residual.as_dict(),
         "policy_hz": cfg.policy_hz, "hyperparameters": cfg.raw, "config_file": cfg.path,
         "normalize": cfg.normalize, "timesteps": total, "seed": seed,
         "n_envs": cfg.n_envs, "vec_env": vec_env,
         "training_env_seeds": list(range(seed, seed + cfg.n_envs)),
         "held_out_env_seeds": list(range(HELD_OUT_SEED, HELD_OUT_SEED + eval_episodes)),
         "command": command,
+        **({} if cfg.residual is None else {"held_out_base": held_out_scores(
+            None, cfg.env_kwargs, eval_episodes, None, _residual_kwargs(cfg))}),
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
                     "platform": platform.platform()},
         "versions": _versions(),
@@ -649,6 +733,7 @@ def _checked_setup(algo: str, config: str | Path | None, timesteps: int | None,
     import dataclasses
 
     cfg = load_config(algo, config)
+    cfg.family  # noqa: B018 - a residual no family has is refused before anything runs
     if vec_env not in VEC_ENVS:
         raise ConfigError(f"vec_env = {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
     if vec_env == "dummy" and cfg.native_wrapper:
@@ -731,7 +816,8 @@ def _finish(model: Any, out: Path, cfg: TrainConfig, card: dict[str, Any], held:
         model.save(out / FINAL_MODEL)
         if norm is not None:
             norm.save(str(out / VECNORMALIZE))
-    final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm)
+    final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm,
+                            None if cfg.residual is None else _residual_kwargs(cfg))
     try:
         _write_final(model, out, card, held, final, norm, wall, t0)
     except KeyboardInterrupt as err:  # came while the last files were written: all are

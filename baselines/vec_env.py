@@ -60,11 +60,21 @@ from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
     VecEnvStepReturn,
 )
 
-from pam_gym.episode import draw_episode  # noqa: E402
-from pam_gym.kernel import INFO_KEYS, REPORT_SLOTS, read_batch_report, step_batch  # noqa: E402
+from pam_gym.episode import draw_episode, fill_noise  # noqa: E402
+from pam_gym.kernel import (  # noqa: E402
+    INFO_KEYS,
+    NOISE_BLOCK,
+    NOISE_I,
+    NONFINITE,
+    REPORT_SLOTS,
+    read_batch_report,
+    simulation_error,
+    step_batch,
+)
 from pam_gym.vector_env import PAMTrackVectorEnv  # noqa: E402
 
-__all__ = ["NativeVecEnv", "make_native_vec_env", "native_vec_env", "pin_torch_threads"]
+__all__ = ["NativeVecEnv", "ResidualVecEnv", "make_native_vec_env", "make_residual_vec_env",
+           "native_vec_env", "pin_torch_threads"]
 
 #: ``get_attr`` names that differ per env: the scalar env's attribute -> the native
 #: env's list of them.
@@ -121,6 +131,45 @@ class _SameStepVectorEnv(PAMTrackVectorEnv):
             self._traces[i].push(float(info["t"][k]), float(info["x"][k]),
                                  float(info["x_ref"][k]))
         return idx, obs, info
+
+    def step_rows(self, idx: np.ndarray, actions: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                             dict[str, np.ndarray]]:
+        """Step the envs ``idx`` only (none of them ended), leaving the others as they
+        are: each gets bit for bit what :meth:`step` gives it (the kernel computes every
+        env on its own), its noise block refilled first when used up, as ``step`` does.
+
+        :param idx: the envs (int array). :param actions: their actions (len(idx),) float.
+        :return: ``(obs, rewards, terminated, truncated, info)`` of those envs.
+        :raises SimulationError: an env's state became non-finite.
+        """
+        for i in idx:
+            if self._sims[i, NOISE_I] >= NOISE_BLOCK:
+                fill_noise(self._rngs[i], self._noise[i], bool(self._has_noise[i]))
+                self._sims[i, NOISE_I] = 0.0
+        m = idx.size
+        sims = self._sims[idx]
+        obs = np.empty((m, self.single_observation_space.shape[0]), dtype=np.float32)
+        out = np.empty((len(REPORT_SLOTS), m))
+        done = np.zeros(m, dtype=bool)
+        terminated = np.empty(m, dtype=bool)
+        truncated = np.empty(m, dtype=bool)
+        status = np.empty(m, dtype=np.int64)
+        n_flag, _ = step_batch(sims, self._params[idx], self._breaks[idx], self._coefs[idx],
+                               self._sines[idx], self._sizes[idx], self._noise[idx], obs,
+                               np.asarray(actions, np.float64), done, out, terminated,
+                               truncated, status, 1)
+        self._sims[idx] = sims
+        self._done[idx] = done
+        self._n_done = int(self._done.sum())
+        self._n_flag = max(self._n_flag, 1)  # the next step() checks every noise block
+        if n_flag:
+            failed = np.flatnonzero(status & NONFINITE)
+            if failed.size:
+                self._needs_reset = True
+                raise simulation_error(self._sims[idx[failed[0]]], f" in env {idx[failed[0]]}")
+        rewards, info = read_batch_report(out)
+        return obs, rewards, terminated, truncated, info
 
 
 def _info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
@@ -376,3 +425,208 @@ def native_vec_env(venv: VecEnv) -> VecEnv:
     if all(s is not None for s in seeds):
         native._seeds = seeds
     return VecMonitor(native, filename=None if folder is None else str(folder / "native"))
+
+
+class ResidualVecEnv(VecEnv):
+    """``num_envs`` residual envs on PISMC as one SB3 ``VecEnv``: the native vector env
+    at the loop rate (1 kHz), N = ``control_hz / policy_hz`` compiled steps per policy
+    step, with one batched PISMC inside (:mod:`pam_gym.baselines.residual`).
+
+    Bit for bit SB3's ``DummyVecEnv`` of
+    :class:`pam_gym.baselines.residual.PISMCResidual` envs made with the same arguments
+    and seeds (env i gets ``s + i``): the same observations, rewards (the env's summed
+    over the N steps and divided by N, float32), dones, ``infos`` (the env's last
+    ``info``, ``TimeLimit.truncated``, ``terminal_observation``) over any number of
+    autoresets. An env whose episode ends inside a policy step is not stepped further
+    in it (:meth:`_SameStepVectorEnv.step_rows` steps the others) and is reset at its
+    end, as ``DummyVecEnv`` resets it. Seeds and options as :class:`NativeVecEnv`;
+    attributes and methods are the native env's (``get_attr``, ``env_method``, ...).
+
+    :param num_envs: number of envs. :param bound_v: the correction's bound, V.
+    :param policy_hz: the policy's rate, Hz. :param error_integral: give the policy the
+        error integral. :param env_kwargs: the loop-rate envs' arguments (as
+        ``gym.make("PAM-Track-v0", ...)``; without ``error_integral``, PISMC reads the
+        nine-field observation).
+    :raises ValueError, TypeError: a bad bound, rate or env argument.
+    """
+
+    def __init__(self, num_envs: int, bound_v: float = 0.5, policy_hz: float = 100.0,
+                 error_integral: bool = False, **env_kwargs: Any) -> None:
+        from pam_gym.baselines.residual import (
+            ResidualCore,
+            ResidualSpec,
+            residual_observation_space,
+        )
+
+        if env_kwargs.get("error_integral"):
+            raise ValueError("the residual env's loop-rate envs give PISMC the nine-field "
+                             "observation: pass error_integral to the residual, not in "
+                             "env_kwargs")
+        self.native = NativeVecEnv(num_envs, **env_kwargs)
+        self.vector_env = self.native.vector_env
+        self.spec_residual = ResidualSpec(bound_v, policy_hz, error_integral)
+        self.core = ResidualCore(self.spec_residual)
+        self._dt = 1.0 / self.vector_env._settings.control_hz
+        self._reset_core()  # checks the rates now, not at the first reset
+        self._base = np.zeros((int(num_envs), 1), np.float32)
+        #: the actions applied over the last policy step, (steps, num_envs) float32
+        self.applied = np.zeros((0, int(num_envs)), np.float32)
+        self._actions: np.ndarray | None = None
+        from gymnasium import spaces
+
+        super().__init__(int(num_envs), residual_observation_space(error_integral),
+                         spaces.Box(-1.0, 1.0, (1,), np.float32))
+
+    def _reset_core(self) -> None:
+        u_max = {float(p.u_max) for p in self.vector_env.plants}
+        if len(u_max) != 1:
+            raise ValueError(f"the envs' plants have different valve ranges u_max "
+                             f"{sorted(u_max)}; one batched PISMC needs one")
+        venv = self.vector_env
+        self.core.reset(venv.num_envs, dt_s=self._dt,
+                        observation_space=venv.single_observation_space,
+                        action_space=venv.single_action_space, u_max_v=u_max.pop())
+
+    def reset(self) -> np.ndarray:
+        """Reset every env (seeds of ``seed()``, options of ``set_options()``, each used
+        once) and PISMC; the policies' first observations (num_envs, size) float32."""
+        self.native._seeds = list(self._seeds)
+        self.native._options = list(self._options)
+        obs = self.native.reset()
+        self.reset_infos = self.native.reset_infos
+        self._reset_seeds()
+        self._reset_options()
+        self._reset_core()
+        self._base = self.core.base_actions(obs)
+        self.applied = np.zeros((0, self.num_envs), np.float32)
+        return self.core.observe(obs, self._base)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Keep the corrections, (num_envs, 1) or (num_envs,), for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """One policy step of every env (class docs).
+
+        :raises ValueError: actions of the wrong shape or not finite (nothing stepped).
+        :raises NonFiniteCommandError: PISMC's command of an env is not finite.
+        """
+        from pam_gym.controllers.base import NonFiniteCommandError
+
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(actions); call step(actions)")
+        actions, self._actions = self._actions, None
+        n = self.num_envs
+        a = np.asarray(actions, dtype=np.float32)
+        if a.size != n:
+            raise ValueError(f"actions of shape {a.shape}: pass ({n}, 1) or ({n},)")
+        a = a.reshape(n, 1)
+        if not np.isfinite(a).all():
+            raise ValueError("an action is not finite; pass numbers in [-1, 1]")
+        core, venv, steps = self.core, self.vector_env, self.core.decimation
+        core.hold(a)
+        total = np.zeros(n)
+        running = np.ones(n, dtype=bool)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        terminal: dict[int, np.ndarray] = {}
+        last_info: dict[str, np.ndarray] = {}
+        obs = np.zeros((n, venv.single_observation_space.shape[0]), np.float32)
+        base = self._base
+        applied = []
+        for i in range(steps):
+            u = core.applied(base)
+            bad = np.flatnonzero(running & ~np.isfinite(u[:, 0]))
+            if bad.size:
+                raise NonFiniteCommandError(f"PISMC's command for env {bad[0]} is not finite",
+                                            bad, u)
+            applied.append(u[:, 0])
+            if running.all():
+                obs, r, te, tr, info = venv.step(u)
+                rows = slice(None)
+            else:
+                rows = np.flatnonzero(running)
+                o, r, te, tr, info = venv.step_rows(rows, u[rows, 0])
+                obs[rows] = o
+            total[rows] += r
+            for key in INFO_KEYS:
+                last_info.setdefault(key, np.zeros(n))[rows] = info[key]
+            ended = np.zeros(n, dtype=bool)
+            ended[rows] = te | tr
+            if ended.any():
+                idx = np.flatnonzero(ended)
+                terminated[idx] = _scatter(te, rows, n)[idx]
+                truncated[idx] = _scatter(tr, rows, n)[idx]
+                for k, row in zip(idx, core.observe(obs, base, idx), strict=True):
+                    terminal[int(k)] = row
+                running &= ~ended
+                if not running.any():
+                    break
+            if i < steps - 1:
+                base = core.base_actions(obs)
+        self.applied = np.array(applied, np.float32)
+        dones = terminated | truncated
+        infos = _info_dicts(last_info)
+        for k, entry in enumerate(infos):
+            entry["TimeLimit.truncated"] = bool(truncated[k] and not terminated[k])
+        if dones.any():
+            idx, first_obs, reset_info = venv.reset_ended()
+            obs[idx] = first_obs
+            core.reset_rows(idx)
+            for k, entry in zip(idx, _info_dicts(reset_info), strict=True):
+                self.reset_infos[k] = entry
+                infos[k]["terminal_observation"] = terminal[int(k)]
+        self._base = core.base_actions(obs)
+        p_obs = core.observe(obs, self._base)
+        return p_obs, (total / steps).astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Release the native env's renderers."""
+        self.native.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """As :meth:`NativeVecEnv.get_attr`, but this env's own spaces."""
+        if attr_name in ("observation_space", "action_space"):
+            return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+        return self.native.get_attr(attr_name, indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """:meth:`NativeVecEnv.set_attr`."""
+        self.native.set_attr(attr_name, value, indices)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        """:meth:`NativeVecEnv.env_method`."""
+        return self.native.env_method(method_name, *method_args, indices=indices,
+                                      **method_kwargs)
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """False for every env (the residual is this VecEnv, not a Gymnasium wrapper)."""
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """:meth:`NativeVecEnv.get_images`."""
+        return self.native.get_images()
+
+
+def _scatter(values: np.ndarray, rows: Any, n: int) -> np.ndarray:
+    """``values`` of the ``rows`` (a slice of all, or indices) as an array of all n."""
+    out = np.zeros(n, dtype=values.dtype)
+    out[rows] = values
+    return out
+
+
+def make_residual_vec_env(n_envs: int, seed: int | None = None,
+                          env_kwargs: dict[str, Any] | None = None,
+                          residual: dict[str, Any] | None = None,
+                          monitor_file: str | Path | None = None) -> VecMonitor:
+    """:func:`make_native_vec_env` for the residual: a :class:`ResidualVecEnv` in a
+    ``VecMonitor``.
+
+    :param residual: ``bound_v``, ``policy_hz``, ``error_integral`` (the wrapper's
+        arguments in the config's ``env_wrapper``).
+    """
+    venv = ResidualVecEnv(n_envs, **(residual or {}), **(env_kwargs or {}))
+    if seed is not None:
+        venv.seed(seed)
+    return VecMonitor(venv, filename=None if monitor_file is None else str(monitor_file))

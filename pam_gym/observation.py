@@ -32,6 +32,11 @@ policy hold a position over a long rest against a steady bias. It is scaled by 0
 comes back as soon as the error changes sign). Without the option the observation is the
 nine fields above, exactly as before.
 
+A residual policy (``pismc+ppo``, :mod:`pam_gym.baselines.residual`) sees one more field
+after these, :data:`BASE_COMMAND_FIELD`: the command of the controller it corrects
+(PISMC) at that instant divided by u_max = 2.5 V, i.e. the action PISMC asks for, in
+[-1, 1] (:func:`residual_observation_size`: 10, or 11 with the error integral).
+
 Reward (per step, dimensionless): ``r = -|x - x_D| / 1 mm - w_u a^2 - w_du (a - a_prev)^2``
 with the TRUE contraction ``x``, action ``a`` in [-1, 1], default ``w_u = 0.01`` and
 ``w_du = 0.05``: tracking error first, a small effort and chatter term.
@@ -63,6 +68,9 @@ __all__ = [
     "ERROR_INTEGRAL_FIELD",
     "ERROR_INTEGRAL_SCALE",
     "ERROR_INTEGRAL_LIMIT",
+    "BASE_COMMAND_FIELD",
+    "BASE_COMMAND_SCALE",
+    "residual_observation_size",
     "observation_fields",
     "observation_size",
     "observation_bounds",
@@ -117,6 +125,19 @@ OBS_ERROR_INTEGRAL = OBS_SIZE
 ERROR_INTEGRAL_SCALE = ERROR_INTEGRAL_FIELD[1]
 #: The clamp of the running sum itself, m s (the bound times the scale: 10 mm s).
 ERROR_INTEGRAL_LIMIT = ERROR_INTEGRAL_FIELD[3] * ERROR_INTEGRAL_FIELD[1]
+
+
+#: A residual policy's last field (name, scale in SI, unit, bound): the corrected
+#: controller's command, V, divided by u_max = 2.5 V (the action it asks for).
+BASE_COMMAND_FIELD: tuple[str, float, str, float] = ("base_command", 2.5, "V", 1.0)
+#: Its scale, V: the valve's range u_max, which the env maps the action 1 onto.
+BASE_COMMAND_SCALE = BASE_COMMAND_FIELD[1]
+
+
+def residual_observation_size(error_integral: bool = False) -> int:
+    """Length of a residual policy's observation: :func:`observation_size` plus
+    :data:`BASE_COMMAND_FIELD` (10, or 11 with ``error_integral``)."""
+    return observation_size(error_integral) + 1
 
 
 def observation_fields(error_integral: bool = False) -> tuple[tuple[str, float, str, float], ...]:
