@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from cli_run import exit_code
 
 from pam_gym import controllers
 from pam_gym.baselines import POLICIES_DIR
@@ -20,12 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _exit_code(argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as stop:
-        code = stop.code
-    out, err = capsys.readouterr()
-    return code, out, err
+    return exit_code(main, argv, capsys)
 
 
 def test_list_shows_controllers_and_experiments(capsys) -> None:

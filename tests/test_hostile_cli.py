@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from cli_run import exit_code
 
 from pam_gym.baselines.train import main as pam_train
 from pam_gym.eval.cli import main as pam_eval
@@ -35,13 +36,7 @@ BIN = Path(sys.executable).parent
 CARD = {"algorithm": "SAC", "env_id": "PAM-Track-v0", "status": "done"}
 
 
-def _exit(call: Callable[[list[str]], int], argv: list[str], capsys) -> tuple[int, str, str]:
-    try:
-        code = call(argv)
-    except SystemExit as stop:
-        code = stop.code
-    out, err = capsys.readouterr()
-    return code, out, err
+_exit = exit_code
 
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:

@@ -16,6 +16,8 @@ import pytest
 
 optuna = pytest.importorskip("optuna")
 
+from cli_run import exit_code  # noqa: E402
+
 from pam_gym import controllers  # noqa: E402
 from pam_gym.controllers.base import BaseController, gain  # noqa: E402
 from pam_gym.eval import gains as gains_files  # noqa: E402
@@ -35,13 +37,7 @@ def small_set() -> obj.TrainingSet:
     return obj.training_set("lab", references=2, duration_s=2.0)
 
 
-def _run(main, argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main(argv)
-    except SystemExit as stop:
-        code = stop.code
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = exit_code
 
 
 def _completed(storage: str, name: str) -> int:
@@ -370,6 +366,14 @@ def test_pam_eval_refuses_a_missing_gains_file(gains, needle, capsys) -> None:
     assert code == 2 and needle in err
 
 
+#: How closely a shipped file's objective is reproduced on another machine. On one machine
+#: it is the same bit for bit; across CPUs the SMC's observer gain (scipy's
+#: solve_discrete_are, i.e. LAPACK, whose kernels are chosen per CPU) differs in its last
+#: bits, and the sliding law carries that into the objective: lab/smc, written on the
+#: machine that tuned it, came out 6.7e-9 relative away on an AMD EPYC (2026-12-21).
+REPRODUCED_REL = 1e-6
+
+
 def test_the_shipped_gains_load_by_name_and_reproduce_their_objective() -> None:
     names = gains_files.shipped_names()
     assert names, "no shipped gains files in pam_gym/eval/tuned/"
@@ -383,7 +387,8 @@ def test_the_shipped_gains_load_by_name_and_reproduce_their_objective() -> None:
         controllers.make(g.controller, **g.gains)
         ts = obj.training_set(**g.record["training_set"])
         again = tuning.evaluate_gains(g.controller, g.gains, ts)
-        assert again.objective_mm == pytest.approx(g.record["objective_mm"], rel=1e-9), name
+        assert again.objective_mm == pytest.approx(g.record["objective_mm"],
+                                                 rel=REPRODUCED_REL), name
 
 
 def test_the_tuning_page_shows_the_shipped_files() -> None:
