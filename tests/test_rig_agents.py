@@ -25,11 +25,12 @@ def _section(name: str) -> dict:
     return yaml.safe_load((HYPERPARAMS / name).read_text())["PAM-Track-v0"]
 
 
-def test_the_rig_config_is_the_lab_seeds_config_on_randomised_rig_plants():
+def test_the_rig_config_is_the_lab_seeds_config_on_randomised_rig_plants_with_less_budget():
     rig, lab = _section("ppo_rig.yml"), _section("ppo_integral.yml")
     assert get_family("ppo_rig").config == "ppo_rig.yml"
     rig_env, lab_env = rig.pop("env_kwargs"), lab.pop("env_kwargs")
-    assert rig == lab  # every hyperparameter and the budget
+    assert rig.pop("n_timesteps") < lab.pop("n_timesteps")  # the rig steps slower
+    assert rig == lab  # every other hyperparameter
     assert {k: rig_env[k] for k in RIG} == RIG and lab_env["fidelity"] == "lab"
     assert {k: v for k, v in rig_env.items() if k not in RIG} == {
         k: v for k, v in lab_env.items() if k != "fidelity"}

@@ -2,7 +2,7 @@
 # baselines/policies/ppo_rig/seed_<s>/ (pam-train --algo ppo --config
 # baselines/hyperparams/ppo_rig.yml --seeds 0-4 ...; docs/rl_rig.md). Every choice is
 # ppo_integral.yml's (the lab family's five seeds, docs/rl.md), so that the two families
-# differ in the plant they trained on and in nothing else, except:
+# differ in the plant they trained on and in the budget, nothing else:
 # - fidelity: rig and params: rig_calibrated: the rig tier (braid hysteresis, guide
 #   friction, the line, heat transfer, valve dead band and leaks, I/O latency;
 #   docs/model.md#the-rig-tier) around its calibrated plant (docs/calibration.md), the
@@ -20,12 +20,15 @@
 #   rig it also has to cancel the valve's null offset and leaks, which a plant draw moves.
 # - random_max_rest_s: 10 and random_duration_s: 15: rests as long as poly7_rest's.
 # - the native vector env, 32 envs of 128 steps (rollouts of 4096 steps), batch 512,
-#   5 epochs, 1.6 M env steps: the same gradient work per env step as the lab seeds.
-#   The rig's kernel steps its envs one at a time and is slower per env step than lab's,
-#   but PPO's gradient phase still dominates a rollout (docs/rl_rig.md gives the
-#   measured figures), so a seed trains in about as long as a lab seed.
+#   5 epochs: the same gradient work per env step as the lab seeds.
+# Changed for the rig's cost:
+# - n_timesteps 1.0e6, not 1.6e6: the rig tier's kernel integrates its envs one at a
+#   time, and a randomised rig plant takes more sub-steps, so an env step costs about as
+#   much again as all of PPO's other work per step (the seeds' steps/s against the lab
+#   seeds', from their model cards: docs/rl_rig.md); 1.0 M steps keeps a seed within
+#   the project's 5 minutes on a quiet core, as the lab seeds' 1.6 M do there.
 PAM-Track-v0:
-  n_timesteps: !!float 1.6e6
+  n_timesteps: !!float 1.0e6
   policy: 'MlpPolicy'
   n_envs: 32
   env_kwargs:
