@@ -164,12 +164,18 @@ def _validate(j: JointParams) -> None:
     lo, hi = j.contraction_range_m
     ws = j.workspace_m
     if lo < 0.0 or hi > ws:
+        half = j.r * j.theta_max
+        if 2.0 * half > ws:
+            fix = (f"lower r or theta_max: r theta_max = {half * 1e3:.4g} mm must be at most "
+                   f"half the workspace, {ws * 5e2:.4g} mm")
+        else:
+            fix = (f"move x0 into [{half * 1e3:.4g}, {(ws - half) * 1e3:.4g}] mm, or lower r "
+                   "or theta_max")
         raise ValueError(
             f"the joint's contraction range x0 +- r theta_max = [{lo * 1e3:.4g}, "
             f"{hi * 1e3:.4g}] mm (x0 = {j.x0 * 1e3:.4g} mm, r = {j.r * 1e3:.4g} mm, "
             f"theta_max = {j.theta_max:.4g} rad) must lie within [0, {ws * 1e3:.4g}] mm, "
-            "each muscle's workspace at supply pressure; lower r or theta_max, or move x0 "
-            f"into [r theta_max, {ws * 1e3:.4g} mm - r theta_max]"
+            f"each muscle's workspace at supply pressure; {fix}"
         )
     q = j.as_array()
     p = j.muscle.as_array()

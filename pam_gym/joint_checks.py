@@ -12,7 +12,10 @@
 - the agreement of the fixed-step integrator (:func:`pam_gym.joint_dynamics.advance_joint`)
   with ``scipy.integrate.solve_ivp`` (LSODA, rtol 1e-10) on 3 s of closed-loop valve
   voltages, with and without the spool lag (:func:`integrator_agreement`), against the
-  tolerances :data:`ANGLE_TOLERANCE_RAD` and :data:`PRESSURE_TOLERANCE_PA`.
+  tolerances :data:`ANGLE_TOLERANCE_RAD` and :data:`PRESSURE_TOLERANCE_PA` (and, across
+  a lagged valve's reversal, :data:`ANGLE_TOLERANCE_REVERSAL_RAD` and
+  :data:`PRESSURE_TOLERANCE_REVERSAL_PA`), and the lagged run's errors with 2 to 16
+  sub-steps per sample (:func:`substep_convergence`).
 
 tests/test_joint_physics.py and tests/test_joint_integrator.py hold the same figures.
 """
@@ -63,6 +66,7 @@ __all__ = [
     "linearise_numerically",
     "agreement_voltages",
     "integrator_agreement",
+    "substep_convergence",
     "main",
 ]
 
@@ -312,6 +316,35 @@ def integrator_agreement(joint: JointParams | None = None,
     return agreement, fixed, exact
 
 
+def substep_convergence(joint: JointParams, fixed: np.ndarray, exact: np.ndarray,
+                        spool_bandwidth_hz: float,
+                        substeps: Sequence[int] = (2, 4, 8, 16)) -> list[tuple[int, float, float]]:
+    """Replay a run of :func:`integrator_agreement` with other sub-step counts.
+
+    The voltages are recomputed from ``fixed`` (:func:`agreement_voltages`, as the run
+    computed them) and drive ``advance_joint`` with ``n`` sub-steps of 1 ms / n; each
+    replay is compared with the run's LSODA solution ``exact``.
+
+    :return: (n, largest angle error rad, largest pressure error Pa) for each n.
+    """
+    p = joint.muscle.as_array()
+    q = joint.as_array()
+    volts = [agreement_voltages(fixed[k], k * _PERIOD_S, joint) for k in range(len(fixed) - 1)]
+    rows = []
+    for n in substeps:
+        h = _PERIOD_S / n
+        half = spool_decay(0.5 * h, spool_bandwidth_hz)
+        state = fixed[0].copy()
+        replay = np.empty_like(fixed)
+        replay[0] = state
+        for k, (u1, u2) in enumerate(volts):
+            advance_joint(state, u1, u2, h, n, half, p, q)
+            replay[k + 1] = state
+        rows.append((n, float(np.abs(replay[:, THETA] - exact[:, THETA]).max()),
+                     float(np.abs(replay[:, P1:P2 + 1] - exact[:, P1:P2 + 1]).max())))
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the joint's check figures (the module docs). Exit 0."""
     parser = argparse.ArgumentParser(
@@ -328,7 +361,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  J = m l^2 + J_add = {joint.J:.4g} kg m^2")
     print(f"  theta_max = {joint.theta_max:.4g} rad: contractions {lo * 1e3:.4g} .. "
           f"{hi * 1e3:.4g} mm in the workspace 0 .. {joint.workspace_m * 1e3:.4g} mm")
-    print(f"  weight m g l = {joint.m * GRAVITY_M_S2 * joint.l:.4g} N m")
+    print(f"  weight m g l = {joint.m * GRAVITY_M_S2 * joint.l:.4g} N m; J / r^2 = "
+          f"{joint.J / joint.r**2:.3g} kg at the cable")
+    print(f"  in range (both contractions in [0, workspace]) while |theta| <= "
+          f"{min(joint.x0, joint.workspace_m - joint.x0) / joint.r:.4g} rad")
     print(f"  fastest mode bounds: mechanical {joint_mechanical_rate(p, q):.4g} 1/s, valves "
           f"{valve_rate_bound(p):.4g} 1/s: {n_sub} RK4 sub-steps of {h * 1e3:.4g} ms per "
           "1 ms sample")
@@ -336,6 +372,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("  theta (rad)   Pg1 (kPa)   Pg2 (kPa)")
     for th, g1, g2 in hold_table(joint):
         print(f"  {th:+11.2f}   {g1 / 1e3:9.2f}   {g2 / 1e3:9.2f}")
+    th = max(HOLD_ANGLES_RAD)
+    x1, x2 = contractions(th, q)
+    a1, a2 = force_area(x1, p), force_area(x2, p)
+    weight = joint.m * GRAVITY_M_S2 * joint.l * math.sin(th)
+    print(f"  at {th:+.2f} rad: A(x1) / A(x2) = {a1 / a2:.3f}; the weight "
+          f"{weight:.4g} N m accounts for {weight / joint.r / (a1 + a2) / 1e3:.3g} kPa of Pg1")
     print("\nStiffness at theta = 0, valves closed (analytic | finite-difference Jacobian)")
     print("  sum (kPa)   K_P (N m/rad)     K_air (N m/rad)   K (N m/rad)       "
           "B (N m s/rad)     f_n (Hz)          zeta")
@@ -345,6 +387,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                  (a.stiffness, f.stiffness), (a.damping, f.damping),
                  (a.natural_hz, f.natural_hz), (a.damping_ratio, f.damping_ratio)]
         print(f"  {s / 1e3:9g}   " + "   ".join(f"{x:6.4g} | {y:<6.4g}" for x, y in cells))
+    low = linearise(joint, COCONTRACTION_SUMS_PA[0])
+    print(f"  the muscles' viscous damping 2 c r^2 = {2 * joint.muscle.c * joint.r**2:.4g} "
+          f"N m s/rad is {2 * joint.muscle.c * joint.r**2 / low.damping:.1%} of B at "
+          f"{COCONTRACTION_SUMS_PA[0] / 1e3:g} kPa")
     print("  eigenvalues, valves closed (1/s; and two at 0: each chamber's air is conserved)")
     for s in COCONTRACTION_SUMS_PA:
         a, f = linearise(joint, s), linearise_numerically(joint, s)
@@ -359,7 +405,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{PRESSURE_TOLERANCE_REVERSAL_PA:g} Pa")
         print("  run                window        angle (rad)  cable (nm)  pressure (Pa)")
         for bw in (math.inf, joint_lab_bandwidth()):
-            a = integrator_agreement(joint, bw)[0]
+            a, fixed, exact = integrator_agreement(joint, bw)
             lag = "no spool lag" if math.isinf(bw) else f"spool lag {bw:g} Hz"
             for window, th, pr in (
                     (f"t <= {STEP_TIME_S:g} s", a.angle_error_sine_rad, a.pressure_error_sine_pa),
@@ -367,6 +413,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"  {lag:18s} {window:12s}  {th:11.3g}  {th * joint.r * 1e9:10.3g}  "
                       f"{pr:13.3g}")
             print(f"  {'':18s} voltages {a.u_min:+.2f} .. {a.u_max:+.2f} V")
+        print(f"  the lagged run replayed with finer sub-steps (0 .. {_AGREEMENT_S:g} s):")
+        print("  sub-steps per ms   angle (rad)   pressure (Pa)")
+        for n, th, pr in substep_convergence(joint, fixed, exact, bw):
+            print(f"  {n:16d}   {th:11.3g}   {pr:13.3g}")
     return 0
 
 

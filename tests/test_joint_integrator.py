@@ -22,6 +22,7 @@ from pam_gym.joint_checks import (
     PRESSURE_TOLERANCE_PA,
     PRESSURE_TOLERANCE_REVERSAL_PA,
     integrator_agreement,
+    substep_convergence,
 )
 from pam_gym.joint_lab import JointLabConfig
 
@@ -77,3 +78,20 @@ def test_the_spool_lag_is_really_on_in_the_lagged_run(lag, no_lag):
     _, fixed, _ = lag
     _, plain, _ = no_lag
     assert np.abs(fixed[1:, 4] - plain[1:, 4]).max() > 0.05
+
+
+def test_finer_substeps_shrink_the_reversal_error_at_second_order(lag):
+    # RK4 across eq 13's kink: halving the sub-step divides the pressure error by about 4
+    # (not 16), and 16 sub-steps per sample bring it within the tight tolerance
+    _, fixed, exact = lag
+    rows = substep_convergence(JOINT, fixed, exact, JointLabConfig.lab().valve_bandwidth_hz)
+    assert [n for n, _, _ in rows] == [2, 4, 8, 16]
+    pressure = [pr for _, _, pr in rows]
+    assert pressure[0] == pytest.approx(_agreement_pressure(lag), rel=1e-12)  # the run itself
+    for coarse, fine in zip(pressure, pressure[1:], strict=False):
+        assert 2.5 < coarse / fine < 8.0
+    assert pressure[-1] < PRESSURE_TOLERANCE_PA and rows[-1][1] < ANGLE_TOLERANCE_RAD
+
+
+def _agreement_pressure(run) -> float:
+    return run[0].pressure_error_pa

@@ -149,11 +149,12 @@ def test_a_pulley_too_large_for_the_workspace_is_refused_naming_range_and_fix():
         JointParams(r=40e-3)  # x0 + r theta_max = 41.28 mm > 37.8 mm
     text = str(err.value)
     assert "[-9.52, 41.28] mm" in text and "workspace at supply" in text
-    assert "lower r or theta_max" in text
+    assert "lower r or theta_max: r theta_max = 25.4 mm must be at most half" in text
 
 
-def test_an_offset_too_near_zero_is_refused():
-    with pytest.raises(ValueError, match=r"x0 = 2 mm.*must lie within \[0, 37.8"):
+def test_an_offset_too_near_zero_is_refused_naming_where_it_may_lie():
+    with pytest.raises(ValueError, match=r"x0 = 2 mm.*must lie within \[0, 37.8.*move x0 "
+                                         r"into \[12.7, 25.13\] mm"):
         JointParams(x0=2e-3)
 
 
