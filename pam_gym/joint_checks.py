@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from pam_gym.dynamics import fastest_rate
 from pam_gym.joint import GRAVITY_M_S2, JointParams, holding_pressures
 from pam_gym.joint_dynamics import (
     N_STATE,
@@ -366,8 +367,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  in range (both contractions in [0, workspace]) while |theta| <= "
           f"{min(joint.x0, joint.workspace_m - joint.x0) / joint.r:.4g} rad")
     print(f"  fastest mode bounds: mechanical {joint_mechanical_rate(p, q):.4g} 1/s, valves "
-          f"{valve_rate_bound(p):.4g} 1/s: {n_sub} RK4 sub-steps of {h * 1e3:.4g} ms per "
-          "1 ms sample")
+          f"{valve_rate_bound(p):.4g} 1/s (the linear rig's: {fastest_rate(p):.4g} 1/s): "
+          f"{n_sub} RK4 sub-steps of {h * 1e3:.4g} ms per 1 ms sample")
     print(f"\nHolding pressures at rest, Pg1 + Pg2 = {HOLD_SUM_PA / 1e3:g} kPa gauge")
     print("  theta (rad)   Pg1 (kPa)   Pg2 (kPa)")
     for th, g1, g2 in hold_table(joint):
