@@ -10,8 +10,9 @@
 # - normalize the observations (not the rewards). sac.yml feeds the fixed-scale
 #   observation as is, but the integral field is not of order one: it runs to +-100 (a
 #   0.3 mm offset held for a 10 s rest is 30). A pilot without normalisation (100k env
-#   steps, seed 0) held poly7_rest with a 0.25 mm steady-state error, its integral field
-#   far out at 25 and more, where PPO, which normalises, holds 0.07 mm (docs/rl.md). SB3
+#   steps, seed 0) held poly7_rest with a 0.25 mm steady-state error (an offset that
+#   moves the integral field by 25 over a 10 s rest), where PPO, which normalises, holds
+#   0.07 mm (docs/rl.md). SB3
 #   stores the raw observations in the replay buffer and normalises each sampled batch
 #   with the current statistics, so stored transitions keep their meaning.
 # - the native vector env with 16 envs, and a replay ratio of 1/4: train_freq 8 vector
