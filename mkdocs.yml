@@ -88,6 +88,7 @@ nav:
   - The model: model.md
   - "Calibration (pam-calibrate)": calibration.md
   - "PAM-Track-v0": env.md
+  - "The antagonistic joint": joint.md
   - Controllers: controllers.md
   - "Evaluation (pam-eval)": evaluation.md
   - Robustness: robustness.md
