@@ -41,6 +41,7 @@ from pam_gym.references import PAPER_AMPLITUDE_M, PAPER_OFFSET_M
 
 __all__ = [
     "GRAVITY_M_S2",
+    "CO_CONTRACTION_PA",
     "JointParams",
     "JOINT_FIELDS",
     "resolve_joint_params",
@@ -49,6 +50,11 @@ __all__ = [
 
 #: Standard gravity, m/s^2 (the link's weight m g).
 GRAVITY_M_S2 = 9.80665
+
+#: The default co-contraction: the sum of both muscles' GAUGE pressures, Pa, at which
+#: PAM-Joint-v0 starts an episode at rest (:func:`holding_pressures`) and the holding
+#: table of docs/joint.md is computed.
+CO_CONTRACTION_PA = 200e3
 
 _R_DEFAULT_M = 20e-3
 #: The paper's references mapped onto the joint, theta_D = (x_D - x0) / r, reach

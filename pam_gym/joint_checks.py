@@ -32,7 +32,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from pam_gym.dynamics import fastest_rate
-from pam_gym.joint import GRAVITY_M_S2, JointParams, holding_pressures
+from pam_gym.joint import CO_CONTRACTION_PA, GRAVITY_M_S2, JointParams, holding_pressures
 from pam_gym.joint_dynamics import (
     N_STATE,
     P1,
@@ -72,7 +72,7 @@ __all__ = [
 ]
 
 #: Pressure sum (both GAUGE pressures) of the holding-pressure table, Pa.
-HOLD_SUM_PA = 200e3
+HOLD_SUM_PA = CO_CONTRACTION_PA
 #: Angles of the holding-pressure table, rad.
 HOLD_ANGLES_RAD = (-0.3, 0.0, 0.3)
 #: The two co-contraction levels (sums of both gauge pressures) of the stiffness table, Pa.

@@ -1,0 +1,441 @@
+"""The compiled per-step kernel that ``PAM-Joint-v0`` and its native vector env share.
+
+The joint's counterpart of :mod:`pam_gym.kernel`, on the same design. A step of one joint
+is three phases: :func:`_begin_step` checks and clips both actions and holds the two
+valve commands; :func:`_integrate` advances the joint over the control period with
+:func:`pam_gym.joint_dynamics.advance_joint` itself (the physics is not copied: the
+kernel calls it on the state slots of ``sim``); :func:`_end_step` advances the time,
+evaluates the reference (:func:`pam_gym.references.evaluate_segment`), reads the encoder
+and both pressure sensors (:func:`pam_gym.sensors.measure`), writes the observation
+(:func:`pam_gym.joint_observation.fill_joint_observation`) and the reward
+(:func:`pam_gym.joint_observation.joint_reward`) and checks the range
+(:func:`pam_gym.joint_dynamics.in_range`). The scalar env's :func:`step_one` runs them
+on one env, :func:`step_batch` on every env of the vector env, serially or spread over
+numba threads (:class:`pam_gym.threads.ThreadPolicy` chooses how many). Every env goes
+through the same operations in the same order either way, so the numbers are the same
+bit for bit whatever the path, the neighbours and the thread count.
+
+Everything an env needs between steps lives in one float64 vector ``sim`` of length
+:data:`N_SIM`:
+
+=======================  =====================================================  ==========
+slots                    meaning                                                unit
+=======================  =====================================================  ==========
+TIME                     time of the current observation t_k = k / control_hz   s
+THETA ... U_SPOOL2       the joint's state (``THETA:U_SPOOL2 + 1`` is the       rad, rad/s,
+                         state of ``advance_joint``: angle, rate, P1, P2,       Pa, Pa, V, V
+                         both spools)
+THETA_REF                reference theta_D(t_k)                                 rad
+VOLTAGE1, VOLTAGE2       the valve commands of the last period (clipped)        V
+REWARD                   reward of the last step                                1
+DT, H, N_SUB             control period, sub-step, sub-steps per period         s, s, 1
+SPOOL_HALF               exp(-H / (2 tau)) of the spools' lag, 0 for none       1
+SUBSTEPS                 sub-steps the env integrates in this step (0: none)    1
+ANG_STD, ANG_Q           angle noise (1 sigma) and quantum                      rad
+PR_STD, PR_Q             pressure noise (1 sigma) and quantum                   Pa
+W_U, W_DU                reward weights                                         1
+N_STEPS, STEP            episode length, steps taken since reset                steps
+NOISE_I                  next unused row of the noise block                     row
+THETA_MEAS_PREV          previous measured angle (for omega_meas)               rad
+ACTION1_PREV, ACTION2_P  previous clipped actions                               1
+PRE_THETA ... PRE_U2     the state before the last step (for error messages)    as THETA..
+RATE                     control rate (t_k = k / RATE)                          Hz
+SEGMENT                  the reference segment that holds TIME                  index
+REST_THETA, REST_P1, ..  the state a reset starts from (at rest at theta_D(0),  rad, Pa, Pa
+                         :func:`pam_gym.joint_settings.rest_state`)
+=======================  =====================================================  ==========
+
+:data:`INFO_SLOTS` names the ``info`` keys and their slots, :func:`read_report` reads
+``(reward, info)`` from one ``sim``, :func:`step_batch` writes the :data:`REPORT_SLOTS`
+as the rows of its ``out`` array. Status bits: :data:`TERMINATED` (a contraction left
+[0, workspace at supply]) and :data:`TRUNCATED` (the reference's end) end the episode;
+:data:`NEEDS_HANDLING` (:data:`NOISE_EXHAUSTED`, :data:`BAD_ACTION`, :data:`NONFINITE`)
+asks the env to act before the next step. The noise block is a (:data:`NOISE_BLOCK`, 3)
+array of standard normals (columns: angle, pressure 1, pressure 2) that the env refills
+from its ``np_random`` when :data:`NOISE_EXHAUSTED` is reported.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from pam_gym._index import PATM, U_MAX
+from pam_gym.errors import SimulationError
+from pam_gym.joint_dynamics import advance_joint, in_range, joint_substeps
+from pam_gym.joint_lab import JointLabConfig
+from pam_gym.joint_observation import fill_joint_observation, joint_reward
+from pam_gym.kernel import (  # the status bits: one definition for both tasks
+    BAD_ACTION,
+    NEEDS_HANDLING,
+    NOISE_EXHAUSTED,
+    NONFINITE,
+    TERMINATED,
+    TRUNCATED,
+)
+from pam_gym.references import evaluate_segment, find_segment, next_segment
+from pam_gym.sensors import measure
+from pam_gym.valve import spool_decay
+
+__all__ = [
+    "N_SIM",
+    "NOISE_BLOCK",
+    "NOISE_COLUMNS",
+    "INFO_SLOTS",
+    "INFO_KEYS",
+    "REPORT_SLOTS",
+    "TERMINATED",
+    "TRUNCATED",
+    "NOISE_EXHAUSTED",
+    "BAD_ACTION",
+    "NONFINITE",
+    "NEEDS_HANDLING",
+    "configure",
+    "read_report",
+    "read_batch_report",
+    "simulation_error",
+    "reset_one",
+    "step_one",
+    "step_batch",
+]
+
+# --- slots of ``sim`` (see the module table) ------------------------------------------
+TIME, THETA, OMEGA, P1, P2, U_SPOOL1, U_SPOOL2 = range(7)
+THETA_REF, VOLTAGE1, VOLTAGE2, REWARD = range(7, 11)
+DT, H, N_SUB, SPOOL_HALF, SUBSTEPS = range(11, 16)
+ANG_STD, ANG_Q, PR_STD, PR_Q, W_U, W_DU = range(16, 22)
+N_STEPS, STEP, NOISE_I, THETA_MEAS_PREV, ACTION1_PREV, ACTION2_PREV = range(22, 28)
+PRE_THETA, PRE_OMEGA, PRE_P1, PRE_P2, PRE_U1, PRE_U2 = range(28, 34)
+RATE, SEGMENT, REST_THETA, REST_P1, REST_P2 = range(34, 39)
+N_SIM = 39
+
+#: ``info`` key -> the slot of ``sim`` it reports, at reset and after every step (SI).
+INFO_SLOTS: dict[str, int] = {
+    "t": TIME,
+    "theta": THETA,
+    "theta_dot": OMEGA,
+    "pressure1": P1,
+    "pressure2": P2,
+    "theta_ref": THETA_REF,
+    "voltage1": VOLTAGE1,
+    "voltage2": VOLTAGE2,
+    "spool_voltage1": U_SPOOL1,
+    "spool_voltage2": U_SPOOL2,
+}
+#: The keys of ``info``, in order.
+INFO_KEYS: tuple[str, ...] = tuple(INFO_SLOTS)
+#: The slots a step reports, in the order of :func:`step_batch`'s ``out`` rows: the
+#: ``info`` values (:data:`INFO_KEYS`), then the reward.
+REPORT_SLOTS: tuple[int, ...] = (*INFO_SLOTS.values(), REWARD)
+_REPORT_SLOTS = np.array(REPORT_SLOTS, dtype=np.int64)
+_N_REPORTED = max(REPORT_SLOTS) + 1
+
+#: Rows of standard normals drawn at once from the env's Generator.
+NOISE_BLOCK = 512
+#: Columns of the noise block: angle, pressure 1, pressure 2.
+NOISE_COLUMNS = 3
+
+
+def read_report(sim: np.ndarray) -> tuple[float, dict[str, float]]:
+    """``(reward, info)`` of one env from its ``sim`` vector, as Python floats (the reward
+    of the last step, 0 after a reset; ``info`` with the keys of :data:`INFO_SLOTS`)."""
+    s = sim[:_N_REPORTED].tolist()
+    return s[REWARD], {"t": s[TIME], "theta": s[THETA], "theta_dot": s[OMEGA],
+                       "pressure1": s[P1], "pressure2": s[P2], "theta_ref": s[THETA_REF],
+                       "voltage1": s[VOLTAGE1], "voltage2": s[VOLTAGE2],
+                       "spool_voltage1": s[U_SPOOL1], "spool_voltage2": s[U_SPOOL2]}
+
+
+def read_batch_report(out: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``(rewards, info)`` of a batch from :func:`step_batch`'s ``out`` array (views)."""
+    return out[len(INFO_KEYS)], {key: out[r] for r, key in enumerate(INFO_KEYS)}
+
+
+def simulation_error(sim: np.ndarray, where: str = "") -> SimulationError:
+    """A :class:`SimulationError` describing the failed step of one env's ``sim`` vector.
+
+    :param where: appended to "non-finite", e.g. ``" in env 3"``.
+    """
+    s = sim.tolist()
+    return SimulationError(
+        f"the joint's integration became non-finite{where} at step {int(s[STEP]) + 1} "
+        f"(t = {s[TIME]:.6g} s): from theta = {s[PRE_THETA]!r} rad, theta_dot = "
+        f"{s[PRE_OMEGA]!r} rad/s, P1 = {s[PRE_P1]!r} Pa, P2 = {s[PRE_P2]!r} Pa with commands "
+        f"u1 = {s[VOLTAGE1]!r} V, u2 = {s[VOLTAGE2]!r} V it reached theta = {s[THETA]!r} rad, "
+        f"P1 = {s[P1]!r} Pa, P2 = {s[P2]!r} Pa. Reset the env; if the joint was overridden, "
+        "check its parameters (a very light link needs a higher control_hz)"
+    )
+
+
+def configure(sim: np.ndarray, p: np.ndarray, q: np.ndarray, lab: JointLabConfig,
+              control_hz: float, reward_weights: tuple[float, float], n_steps: int,
+              rest: tuple[float, float, float]) -> None:
+    """Write the per-episode constants of one env into its ``sim`` vector.
+
+    :param sim: the env's vector (N_SIM,), written in place.
+    :param p: packed muscle parameters. :param q: packed joint parameters (they set the
+        sub-step, :func:`pam_gym.joint_dynamics.joint_substeps`).
+    :param lab: the lab elements of this episode. :param control_hz: control rate, Hz.
+    :param reward_weights: (w_u, w_du). :param n_steps: episode length, steps.
+    :param rest: (theta rad, P1 Pa, P2 Pa) the reset starts from.
+    """
+    dt = 1.0 / control_hz
+    n_sub, h = joint_substeps(dt, p, q)
+    sim[DT] = dt
+    sim[RATE] = control_hz
+    sim[H] = h
+    sim[N_SUB] = n_sub
+    sim[SPOOL_HALF] = spool_decay(0.5 * h, lab.valve_bandwidth_hz)
+    sim[ANG_STD] = lab.angle_noise_rad
+    sim[ANG_Q] = lab.angle_quantum_rad
+    sim[PR_STD] = lab.pressure_noise_pa
+    sim[PR_Q] = lab.pressure_quantum_pa
+    sim[W_U] = reward_weights[0]
+    sim[W_DU] = reward_weights[1]
+    sim[N_STEPS] = n_steps
+    sim[REST_THETA], sim[REST_P1], sim[REST_P2] = rest
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def reset_one(sim, p, q, breaks, coefs, sines, noise, obs):
+    """Start an episode at rest at REST_THETA with the holding pressures, spools at 0 V.
+
+    Measures the initial state with noise row 0 and writes the first observation
+    (omega_meas = 0, previous actions 0) into ``obs``.
+
+    :param sim: the env's vector, configured by :func:`configure`.
+    :param p, q: packed muscle and joint parameters. :param breaks, coefs, sines: the
+        reference (rad). :param noise: (NOISE_BLOCK, 3) standard normals, freshly drawn.
+    :param obs: (11,) float32 observation, written.
+    """
+    _reset(sim, p, q, breaks, coefs, sines, noise, obs)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def step_one(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
+    """One control period of one env (module docs); returns the status bits.
+
+    :param sim: the env's vector, updated in place. :param p, q: packed muscle and joint
+        parameters. :param breaks, coefs, sines: the reference (rad).
+    :param noise: (NOISE_BLOCK, 3) standard normals; row NOISE_I is used.
+    :param obs: (11,) float32 observation at t_{k+1}, written.
+    :param a1, a2: the raw actions on valves 1 and 2 (clipped to [-1, 1]).
+    :return: OR of TERMINATED, TRUNCATED, NOISE_EXHAUSTED, BAD_ACTION, NONFINITE.
+    """
+    status = _begin_step(sim, p, a1, a2)
+    if status:
+        return status
+    _integrate(sim, p, q)
+    return _end_step(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2)
+
+
+def step_batch(sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions, done,
+               out, terminated, truncated, status, threads=1, numba_threads=None):
+    """:func:`step_one` (or :func:`reset_one` for envs that ended) for every env.
+
+    NEXT_STEP autoreset: an env whose ``done`` flag is set on entry is reset instead of
+    stepped (its new episode already configured) and reports reward 0. ``threads`` > 1
+    spreads the envs over that many numba threads; the numbers are the same bit for bit
+    whatever ``threads``.
+
+    :param sims: (n, N_SIM). :param params: (n, n_params) packed muscles.
+    :param joints: (n, N_JOINT) packed joints. :param breaks: (n, B) padded breaks.
+    :param coefs: (n, K, 8) padded coefficients. :param sines: (n, S, 3) padded sines.
+    :param sizes: (n, 3) int64 rows used of breaks, coefs and sines.
+    :param noise: (n, NOISE_BLOCK, 3). :param obs: (n, 11) float32, written.
+    :param actions: (n, 2) float64. :param done: (n,) bool; on entry the envs to reset,
+        on exit whether each env terminated or truncated.
+    :param out: (len(REPORT_SLOTS), n) float64, written (row r: slot REPORT_SLOTS[r]).
+    :param terminated, truncated: (n,) bool, written. :param status: (n,) int64, written.
+    :param threads: numba threads, >= 1. :param numba_threads: the calling thread's
+        ``numba.get_num_threads()`` if known (None: looked up).
+    :return: (envs whose status has a bit of NEEDS_HANDLING, envs done).
+    """
+    args = (sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
+            terminated, truncated, status)
+    if threads <= 1:
+        return _step_serial(*args)
+    before = numba.get_num_threads() if numba_threads is None else numba_threads
+    if threads == before:
+        return _step_parallel(threads, *args)
+    numba.set_num_threads(threads)
+    try:
+        return _step_parallel(threads, *args)
+    finally:
+        numba.set_num_threads(before)
+
+
+# --- the three phases of a step, and the drivers --------------------------------------
+@njit(cache=True, inline="always")
+def _reset(sim, p, q, breaks, coefs, sines, noise, obs):
+    k = find_segment(breaks, 0.0)
+    tr, wr, ar, jr = evaluate_segment(breaks, coefs, sines, k, 0.0)
+    theta = sim[REST_THETA]
+    p1 = sim[REST_P1]
+    p2 = sim[REST_P2]
+    sim[TIME] = 0.0
+    sim[THETA] = theta
+    sim[OMEGA] = 0.0
+    sim[P1] = p1
+    sim[P2] = p2
+    sim[U_SPOOL1] = 0.0
+    sim[U_SPOOL2] = 0.0
+    sim[THETA_REF] = tr
+    sim[VOLTAGE1] = 0.0
+    sim[VOLTAGE2] = 0.0
+    sim[REWARD] = 0.0
+    sim[STEP] = 0.0
+    sim[SEGMENT] = k
+    sim[SUBSTEPS] = 0.0
+    tm = measure(theta, sim[ANG_STD], sim[ANG_Q], noise[0, 0])
+    pm1 = measure(p1 - p[PATM], sim[PR_STD], sim[PR_Q], noise[0, 1])
+    pm2 = measure(p2 - p[PATM], sim[PR_STD], sim[PR_Q], noise[0, 2])
+    sim[NOISE_I] = 1.0
+    sim[THETA_MEAS_PREV] = tm
+    sim[ACTION1_PREV] = 0.0
+    sim[ACTION2_PREV] = 0.0
+    sim[PRE_THETA] = theta
+    sim[PRE_OMEGA] = 0.0
+    sim[PRE_P1] = p1
+    sim[PRE_P2] = p2
+    sim[PRE_U1] = 0.0
+    sim[PRE_U2] = 0.0
+    fill_joint_observation(obs, tm, pm1, pm2, tr, wr, ar, jr, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _begin_step(sim, p, a1, a2):
+    """Phase 1: check and clip both actions, hold the commands; 0 or BAD_ACTION."""
+    if not (math.isfinite(a1) and math.isfinite(a2)):
+        sim[SUBSTEPS] = 0.0
+        return BAD_ACTION
+    c1 = min(max(a1, -1.0), 1.0)
+    c2 = min(max(a2, -1.0), 1.0)
+    sim[PRE_THETA] = sim[THETA]
+    sim[PRE_OMEGA] = sim[OMEGA]
+    sim[PRE_P1] = sim[P1]
+    sim[PRE_P2] = sim[P2]
+    sim[PRE_U1] = sim[U_SPOOL1]
+    sim[PRE_U2] = sim[U_SPOOL2]
+    sim[VOLTAGE1] = c1 * p[U_MAX]  # action space [-1, 1] -> valve command +-u_max, V
+    sim[VOLTAGE2] = c2 * p[U_MAX]
+    sim[SUBSTEPS] = sim[N_SUB]
+    return 0
+
+
+@njit(cache=True, inline="always")
+def _integrate(sim, p, q):
+    """Phase 2: :func:`pam_gym.joint_dynamics.advance_joint` on the state slots of ``sim``
+    (SUBSTEPS sub-steps of H seconds, the commands VOLTAGE1, VOLTAGE2 held, the spools'
+    lag SPOOL_HALF)."""
+    advance_joint(sim[THETA:U_SPOOL2 + 1], sim[VOLTAGE1], sim[VOLTAGE2], sim[H],
+                  int(sim[SUBSTEPS]), sim[SPOOL_HALF], p, q)
+
+
+@njit(cache=True, inline="always")
+def _end_step(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
+    """Phase 3: time, reference, sensors, observation, reward and status of one env."""
+    theta = sim[THETA]
+    p1 = sim[P1]
+    p2 = sim[P2]
+    if not (math.isfinite(theta) and math.isfinite(sim[OMEGA]) and math.isfinite(p1)
+            and math.isfinite(p2)):
+        return NONFINITE
+    c1 = min(max(a1, -1.0), 1.0)
+    c2 = min(max(a2, -1.0), 1.0)
+    k = sim[STEP] + 1.0
+    t = k / sim[RATE]
+    seg = next_segment(breaks, int(sim[SEGMENT]), t)
+    tr, wr, ar, jr = evaluate_segment(breaks, coefs, sines, seg, t)
+    i = int(sim[NOISE_I])
+    tm = measure(theta, sim[ANG_STD], sim[ANG_Q], noise[i, 0])
+    pm1 = measure(p1 - p[PATM], sim[PR_STD], sim[PR_Q], noise[i, 1])
+    pm2 = measure(p2 - p[PATM], sim[PR_STD], sim[PR_Q], noise[i, 2])
+    wm = (tm - sim[THETA_MEAS_PREV]) / sim[DT]  # backward difference of the measurement
+    rew = joint_reward(theta, tr, c1, c2, sim[ACTION1_PREV], sim[ACTION2_PREV], sim[W_U],
+                       sim[W_DU])
+    status = 0
+    if not in_range(theta, q):
+        status |= TERMINATED
+    if k >= sim[N_STEPS]:
+        status |= TRUNCATED
+    i += 1
+    if i >= noise.shape[0]:
+        status |= NOISE_EXHAUSTED
+    sim[STEP] = k
+    sim[TIME] = t
+    sim[SEGMENT] = seg
+    sim[NOISE_I] = i
+    sim[THETA_MEAS_PREV] = tm
+    sim[REWARD] = rew
+    sim[ACTION1_PREV] = c1
+    sim[ACTION2_PREV] = c2
+    sim[THETA_REF] = tr
+    fill_joint_observation(obs, tm, pm1, pm2, tr, wr, ar, jr, wm, c1, c2)
+    return status
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions,
+                done, out, terminated, truncated, status):
+    """Envs e0 .. e1 - 1 of :func:`step_batch`; returns (flagged, done) among them."""
+    n_flag = 0
+    n_done = 0
+    for e in range(e0, e1):
+        sim = sims[e]
+        p = params[e]
+        q = joints[e]
+        br = breaks[e][: sizes[e, 0]]
+        co = coefs[e][: sizes[e, 1]]
+        si = sines[e][: sizes[e, 2]]
+        if done[e]:
+            _reset(sim, p, q, br, co, si, noise[e], obs[e])
+            st = 0
+        else:
+            a1 = actions[e, 0]
+            a2 = actions[e, 1]
+            st = _begin_step(sim, p, a1, a2)
+            if st == 0:
+                _integrate(sim, p, q)
+                st = _end_step(sim, p, q, br, co, si, noise[e], obs[e], a1, a2)
+        status[e] = st
+        for r in range(_REPORT_SLOTS.shape[0]):
+            out[r, e] = sim[_REPORT_SLOTS[r]]
+        term = (st & TERMINATED) != 0
+        trunc = (st & TRUNCATED) != 0
+        terminated[e] = term
+        truncated[e] = trunc
+        done[e] = term or trunc
+        if st & NEEDS_HANDLING:
+            n_flag += 1
+        if term or trunc:
+            n_done += 1
+    return n_flag, n_done
+
+
+@njit(cache=True, error_model="numpy")
+def _step_serial(sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions, done,
+                 out, terminated, truncated, status):
+    return _step_range(0, sims.shape[0], sims, params, joints, breaks, coefs, sines, sizes,
+                       noise, obs, actions, done, out, terminated, truncated, status)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_parallel(threads, sims, params, joints, breaks, coefs, sines, sizes, noise, obs,
+                   actions, done, out, terminated, truncated, status):
+    # One contiguous share of the envs per thread (static: which thread steps which env
+    # changes nothing in the numbers).
+    n = sims.shape[0]
+    n_flag = 0
+    n_done = 0
+    for c in prange(threads):
+        e0 = c * n // threads
+        e1 = (c + 1) * n // threads
+        f, d = _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise,
+                           obs, actions, done, out, terminated, truncated, status)
+        n_flag += f
+        n_done += d
+    return n_flag, n_done
