@@ -1,0 +1,336 @@
+"""``PAM-Joint-v0``: track an angle with an antagonistic pair of pneumatic muscles.
+
+The class docstring of :class:`PAMJointEnv` is the environment's manual (docs/joint.md,
+"The env"). The plant is :mod:`pam_gym.joint_dynamics`; one step is one call of the
+compiled kernel :func:`pam_gym.joint_kernel.step_one`, which the native vector env
+(:class:`pam_gym.joint_vector_env.PAMJointVectorEnv`) shares.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from pam_gym.episode import fill_noise
+from pam_gym.inputs import check_reset_options, check_seed
+from pam_gym.joint import CO_CONTRACTION_PA, JointParams
+from pam_gym.joint_inputs import joint_action
+from pam_gym.joint_kernel import (
+    BAD_ACTION,
+    N_SIM,
+    NEEDS_HANDLING,
+    NOISE_BLOCK,
+    NOISE_COLUMNS,
+    NOISE_EXHAUSTED,
+    NOISE_I,
+    NONFINITE,
+    TERMINATED,
+    THETA,
+    THETA_REF,
+    TIME,
+    TRUNCATED,
+    configure,
+    read_report,
+    reset_one,
+    simulation_error,
+    step_one,
+)
+from pam_gym.joint_lab import JointLabConfig
+from pam_gym.joint_observation import DEFAULT_REWARD_WEIGHTS, joint_observation_bounds
+from pam_gym.joint_randomization import JointRandomization
+from pam_gym.joint_render import JointRenderer
+from pam_gym.joint_settings import (
+    JointEpisode,
+    draw_joint_episode,
+    resolve_joint_reference_spec,
+    resolve_joint_settings,
+)
+from pam_gym.params import PAMParams
+from pam_gym.references import DEFAULT_MAX_REST_S, Reference
+from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer
+
+__all__ = ["PAMJointEnv"]
+
+_ACT_ON = NEEDS_HANDLING | TERMINATED | TRUNCATED
+
+
+class PAMJointEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    Two McKibben muscles of the linear rig's preset pull on a cable over a pulley of a
+    revolute joint; a link with a point mass hangs from it in a vertical plane. Each
+    muscle has its own proportional valve. The task is the paper's on the joint: make
+    the angle theta follow a reference theta_D(t) with the two valve commands as the only
+    inputs. The plant, its lab and every number are on docs/joint.md
+    (:mod:`pam_gym.joint_dynamics`, :mod:`pam_gym.joint_lab`). Units are SI internally;
+    the observation is scaled to order one.
+
+    ## Action Space
+
+    An ``ndarray`` of shape ``(2,)``, float32, in [-1, 1]: the commands of valve 1 and
+    valve 2, ``u_i = a_i * u_max`` (the muscle preset's ``u_max``, 2.5 V). ``u_i > 0``
+    fills muscle i from the supply, ``u_i < 0`` vents it (eq 13). Muscle 1 shortens as
+    theta grows. Finite actions outside [-1, 1] are clipped; NaN or inf raise
+    ``ValueError``; an action that is not real numbers is a ``TypeError``, another shape
+    a ``ValueError`` (:mod:`pam_gym.joint_inputs`). The commands are held over the
+    control period.
+
+    ## Observation Space
+
+    An ``ndarray`` of shape ``(11,)``, float32, the fields of
+    :mod:`pam_gym.joint_observation` (measured angle, both measured gauge pressures,
+    the reference angle and its three derivatives, the measured error, the measured
+    rate, both previous actions), each divided by a fixed scale (PAM-Track-v0's, carried
+    through the 20 mm pulley) and clipped to its bound. At step k it holds the readings
+    at t_k = k / control_hz and the reference at t_k.
+
+    ## Rewards
+
+    ``r = -|theta - theta_D| / 0.05 rad - w_u (a1^2 + a2^2) - w_du ((a1 - a1_prev)^2 +
+    (a2 - a2_prev)^2)`` with the TRUE angle: 1 mm of cable at the default pulley costs 1
+    per step, as on the linear rig. ``reward_weights = (0.01, 0.05)`` by default.
+
+    ## Starting State
+
+    At rest at the reference's start theta_D(0) with both valves closed, the chambers at
+    the gauge pressures that hold it there with a sum of ``co_contraction_pa``
+    (:func:`pam_gym.joint.holding_pressures`). Randomness (sensor noise, random
+    references, randomisation) comes only from ``np_random``: ``reset(seed=s)``
+    reproduces an episode bit for bit.
+
+    ## Episode End
+
+    - Truncation: after ``round(duration_s * control_hz)`` steps, the reference's length.
+    - Termination: a contraction leaves [0, workspace at supply]
+      (:func:`pam_gym.joint_dynamics.in_range`; |theta| > 0.794 rad for the default
+      joint).
+    - A non-finite state raises ``pam_gym.errors.SimulationError``. After the end or an
+      error every ``step`` raises ``ResetNeeded`` until ``reset()``.
+
+    ## Arguments
+
+    - ``reference``: ``"random"`` (default), one of the paper's five ids mapped onto the
+      joint (theta_D = (x_D - x0) / r: ``"sine_0.5hz"``, ``"sine_1hz"``, ``"poly7"``,
+      ``"poly7_rest"``, ``"step"``), or a ``pam_gym.references.Reference`` in rad
+      (:mod:`pam_gym.joint_references`).
+    - ``fidelity``: ``"lab"`` (default), ``"ideal"`` or a
+      ``pam_gym.joint_lab.JointLabConfig``.
+    - ``params``: None (the default joint), a ``pam_gym.joint.JointParams``, a dict of
+      its field overrides (``{"m": 0.5}``, SI units), or a muscle preset name or
+      ``PAMParams`` (the default joint on those muscles).
+    - ``control_hz``: control rate, Hz, in (0, 10000] (default 1000).
+    - ``randomize``: False (default), True (the ranges of
+      :mod:`pam_gym.joint_randomization`) or a ``JointRandomization``; drawn every reset.
+    - ``render_mode``: None or ``"rgb_array"`` (uint8 (400, 720, 3):
+      :mod:`pam_gym.joint_render`).
+    - ``reward_weights``: (w_u, w_du), each >= 0.
+    - ``random_duration_s``: length of random references, s (default 10).
+    - ``random_max_rest_s``: longest rest of random ``moves`` references, s (default 3).
+    - ``co_contraction_pa``: the sum of both gauge pressures at reset, Pa (default
+      200e3, :data:`pam_gym.joint.CO_CONTRACTION_PA`).
+
+    Reset options: ``reset(options={"reference": id_or_Reference})`` switches the
+    reference (kept for later resets). Seeds as PAM-Track-v0's: an integer in [0, 2**63).
+
+    ``info`` (for scoring only; a controller must not read it), at reset and every
+    step: ``t`` (s), ``theta`` (true angle, rad), ``theta_dot`` (rad/s), ``pressure1``,
+    ``pressure2`` (true absolute pressures, Pa), ``theta_ref`` (rad), ``voltage1``,
+    ``voltage2`` (the commands applied over the last period, V; 0 at reset),
+    ``spool_voltage1``, ``spool_voltage2`` (the lagged spool openings at ``t``, V).
+
+    Attributes of the current episode: ``reference``, ``joint`` (the ``JointParams``) and
+    ``lab`` (the ``JointLabConfig``).
+
+    ## Version History
+
+    * v0: Initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(
+        self,
+        reference: str | Reference = "random",
+        fidelity: str | JointLabConfig = "lab",
+        params: JointParams | Mapping[str, Any] | str | PAMParams | None = None,
+        control_hz: float = 1000.0,
+        randomize: bool | JointRandomization = False,
+        render_mode: str | None = None,
+        reward_weights: tuple[float, float] = DEFAULT_REWARD_WEIGHTS,
+        random_duration_s: float = 10.0,
+        random_max_rest_s: float = DEFAULT_MAX_REST_S,
+        co_contraction_pa: float = CO_CONTRACTION_PA,
+    ) -> None:
+        self._settings = resolve_joint_settings(
+            fidelity, params, control_hz, randomize, reward_weights, random_duration_s,
+            random_max_rest_s, co_contraction_pa)
+        self._ref_spec = resolve_joint_reference_spec(reference, self._settings)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r} is not supported; pass None or "
+                             "'rgb_array'")
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        bounds = joint_observation_bounds()
+        self.observation_space = spaces.Box(-bounds, bounds, bounds.shape, np.float32)
+
+        #: The current episode's reference, joint and lab (set at reset).
+        self.reference: Reference | None = None
+        self.joint: JointParams = self._settings.joint
+        self.lab: JointLabConfig = self._settings.lab
+
+        self._sim = np.zeros(N_SIM)
+        self._p = self.joint.muscle.as_array().copy()
+        self._q = self.joint.as_array().copy()
+        self._breaks = np.zeros(2)
+        self._coefs = np.zeros((1, 8))
+        self._sines = np.zeros((0, 3))
+        self._noise = np.zeros((NOISE_BLOCK, NOISE_COLUMNS))
+        self._obs = np.zeros(bounds.shape, np.float32)
+        self._has_noise = False
+        self._slow_next = True
+        self._needs_reset = True
+        self._reset_why = "the env has not been reset since it was made"
+        self._trace: TraceBuffer | None = None
+        self._renderer: JointRenderer | None = None
+        if render_mode is not None:
+            self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
+
+    @property
+    def control_hz(self) -> float:
+        """Control rate, Hz."""
+        return self._settings.control_hz
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return 1.0 / self._settings.control_hz
+
+    @property
+    def randomization(self) -> JointRandomization | None:
+        """The randomisation drawn at each reset, or None."""
+        return self._settings.randomization
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode (see Starting State); ``options={"reference": ...}`` switches it.
+
+        :param seed: an integer in [0, 2**63) or None; the same seed gives the same
+            episode bit for bit.
+        :param options: ``{"reference": id or Reference}`` or None.
+        :raises TypeError: a seed that is not an integer, options that are not a dict.
+        :raises ValueError: a seed out of range, an unknown option or reference.
+        """
+        seed = check_seed(seed)
+        spec = self._ref_spec
+        options = check_reset_options(options)
+        if "reference" in options:
+            spec = resolve_joint_reference_spec(options["reference"], self._settings)
+        super().reset(seed=seed)
+        self._ref_spec = spec
+        self._start(draw_joint_episode(self._settings, spec, self.np_random, self._noise))
+        return self._obs.copy(), read_report(self._sim)[1]
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` over one control period; see the class docstring.
+
+        :param action: shape (2,), in [-1, 1] (clipped).
+        :raises TypeError: not real numbers. :raises ValueError: NaN or inf, another shape.
+        :raises ResetNeeded: not reset since it was made, since the episode ended or
+            since a SimulationError. :raises SimulationError: a non-finite state.
+        """
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            a1, a2 = action.tolist()
+        else:
+            a1, a2 = joint_action(action)
+        if self._slow_next:
+            self._prepare_step()
+        status = step_one(self._sim, self._p, self._q, self._breaks, self._coefs, self._sines,
+                          self._noise, self._obs, a1, a2)
+        if status & _ACT_ON:
+            self._handle_status(status, (a1, a2))
+        rew, info = read_report(self._sim)
+        if self._trace is not None:
+            self._trace.push(info["t"], info["theta"], info["theta_ref"])
+        return (self._obs.copy(), rew, (status & TERMINATED) != 0,
+                (status & TRUNCATED) != 0, info)
+
+    def render(self) -> np.ndarray | None:
+        """A frame of the joint (uint8 (400, 720, 3)); None without a render_mode."""
+        if self.render_mode is None:
+            gym.logger.warn("render() was called without a render_mode; pass "
+                            "render_mode='rgb_array' to gym.make('PAM-Joint-v0', ...)")
+            return None
+        if self._renderer is None:
+            self._renderer = JointRenderer(self.joint, trace_s=TRACE_S)
+        _, info = read_report(self._sim)
+        return self._renderer.draw(info["t"], info["theta"], info["theta_ref"],
+                                   info["pressure1"], info["pressure2"], info["voltage1"],
+                                   info["voltage2"], self._trace.samples())
+
+    def close(self) -> None:
+        """Release the renderer's figure."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _start(self, episode: JointEpisode) -> None:
+        self.reference = episode.reference
+        self.joint = episode.joint
+        self.lab = episode.lab
+        self._has_noise = episode.has_noise
+        s = self._settings
+        self._p[:] = episode.joint.muscle.as_array()
+        self._q[:] = episode.joint.as_array()
+        configure(self._sim, self._p, self._q, episode.lab, s.control_hz, s.reward_weights,
+                  episode.n_steps, episode.rest)
+        ref = episode.reference
+        self._breaks = np.array(ref.breaks)
+        self._coefs = np.array(ref.coefs)
+        self._sines = np.array(ref.sines)
+        reset_one(self._sim, self._p, self._q, self._breaks, self._coefs, self._sines,
+                  self._noise, self._obs)
+        self._needs_reset = False
+        self._slow_next = False
+        if self._trace is not None:
+            self._trace.clear()
+            self._trace.push(0.0, float(self._sim[THETA]), float(self._sim[THETA_REF]))
+            if self._renderer is not None:
+                self._renderer.set_joint(episode.joint)
+
+    def _prepare_step(self) -> None:
+        if self._needs_reset:
+            raise ResetNeeded(f"call reset() before step(): {self._reset_why}")
+        if self._sim[NOISE_I] >= NOISE_BLOCK:
+            fill_noise(self.np_random, self._noise, self._has_noise)
+            self._sim[NOISE_I] = 0.0
+        self._slow_next = False
+
+    def _handle_status(self, status: int, action: tuple[float, float]) -> None:
+        if status & BAD_ACTION:
+            raise ValueError(f"action = {list(action)!r} is not finite; pass two numbers in "
+                             "[-1, 1] (finite values outside are clipped)")
+        if status & NONFINITE:
+            self._needs_reset = True
+            self._slow_next = True
+            self._reset_why = "the last step raised a SimulationError"
+            raise simulation_error(self._sim)
+        if status & (TERMINATED | TRUNCATED):
+            t = float(self._sim[TIME])
+            self._reset_why = (
+                f"the episode ended at t = {t:g} s (" + (
+                    "terminated: a contraction left [0, workspace at supply]"
+                    if status & TERMINATED else "truncated at the end of the reference")
+                + ")")
+            self._needs_reset = True
+            self._slow_next = True
+        elif status & NOISE_EXHAUSTED:
+            self._slow_next = True
