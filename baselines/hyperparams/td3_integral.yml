@@ -9,10 +9,9 @@
 #   paper's poly7_rest rests 10 s), in 15 s episodes that hold them.
 # - the native vector env with 16 envs, and a replay ratio of 1/4: 4 gradient steps per
 #   vector step of 16 env steps. td3.yml does one gradient step per env step with one env
-#   (250k steps, 22.6 min): the gradient steps are TD3's cost (about 3 ms each on one
-#   core, the actor updated every second one; the env step a few microseconds per env on
-#   the native env), so a quarter of them per env step, over more and more varied env
-#   steps (16 references at once), is what fits a seed in about 5 minutes.
+#   (250k steps, 22.6 min): the gradient steps are most of TD3's cost (the native env
+#   steps all 16 envs in one compiled call), so a quarter of them per env step, over more
+#   varied env steps (16 references at once), is what fits a seed in a few minutes.
 #   (pam-train's action noise is one NormalActionNoise of the action's shape, so the 16
 #   envs get the same noise sample at each step; their references differ.)
 # - learning_starts 10000 env steps (625 vector steps of random actions) as td3.yml.
