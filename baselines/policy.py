@@ -47,9 +47,9 @@ a pam-train run folder or one of its zips (final, best, periodic or interrupted
 checkpoint), a shipped folder ``baselines/policies/<family>/`` or one of its seeds
 ``<family>/seed_<s>/`` (the default: the family's own agent, else its lowest seed), an
 rl-zoo3 run folder ``logs/<algo>/PAM-Track-v0_<n>/``, or a bare SB3 zip with
-``policy_hz`` and ``vecnormalize`` given. Everything is checked when the controller is built (the files,
-the algorithm in the zip, the statistics of a model trained with ``VecNormalize``), so a
-bad model fails before an episode runs. Building one needs the ``rl`` extra
+``policy_hz`` and ``vecnormalize`` given. Everything is checked when the controller is
+built (the files, the algorithm in the zip, the statistics of a model trained with
+``VecNormalize``), so a bad model fails before an episode runs. Building one needs the ``rl`` extra
 (:func:`pam_gym.extras.require_extra`).
 """
 

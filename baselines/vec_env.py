@@ -35,6 +35,10 @@ env once, for all envs (a subset of indices is refused: the envs are one object)
 ``env_is_wrapped`` is False (no Gymnasium wrappers); ``render`` tiles the frames of the
 first :data:`pam_gym.vector_env.MAX_RENDERED_ENVS` envs (``render_mode="rgb_array"``).
 
+:class:`ResidualVecEnv` is the residual policy's training env on the same native env
+(:mod:`pam_gym.baselines.residual`: n 1 kHz envs stepped ten times per policy step with
+one batched PISMC inside), bit for bit a ``DummyVecEnv`` of the residual wrapper.
+
 Wrap it as any VecEnv: ``VecMonitor`` for episode statistics (``DummyVecEnv`` users get
 them from a ``Monitor`` per env), ``VecNormalize``, ``VecCheckNan``. Under rl-zoo3,
 :func:`native_vec_env` is a ``vec_env_wrapper`` that swaps the ``DummyVecEnv`` rl-zoo3
