@@ -12,14 +12,16 @@
 #   gradient phase, not the env, is what limits PPO's env steps per second here
 #   (docs/rl.md: 175 ms of 200 per 1000 env steps with ppo.yml's batch 256 x 10
 #   epochs); a larger batch costs less per sample (torch's fixed cost per step is
-#   shared), fewer epochs cost proportionally less. learning_rate 5e-4 (instead of
-#   3e-4) partly makes up for the fewer, larger steps.
+#   shared), fewer epochs cost proportionally less: measured 41-60 ms per 1000 env
+#   steps under load (docs/time_to_target.md). learning_rate 5e-4 (instead of 3e-4)
+#   partly makes up for the fewer, larger steps.
 # - the default random references (10 s, rests up to 3 s): the held-out references the
 #   time-to-target run scores on are drawn with these env_kwargs (env seeds 10000, ...),
 #   the family pam-train and pam-tune train on by default.
 # - error_integral: true, as the shipped seeds (integral action for the rests).
-# - n_timesteps 5e6: time_to_target's default step cap (its wall-time cap, 600 s by
-#   default, comes first on this machine).
+# - n_timesteps 5e6: time_to_target's default step cap; at the 9-13 k env steps/s
+#   measured on this machine under load it comes after 400-550 s, before the default
+#   wall-time cap of 600 s (docs/time_to_target.md).
 # Kept from ppo.yml: VecNormalize, gamma 0.99 at 100 Hz, gSDE, [64, 64] tanh nets.
 PAM-Track-v0:
   n_timesteps: !!float 5e6
