@@ -486,16 +486,6 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         w.writerows(rows)
 
 
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import stable_baselines3
-    import torch
-
-    return {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__, "gymnasium": gymnasium.__version__,
-            "numpy": np.__version__}
-
-
 def run(out: str | Path, *, config: str | Path | None = None, seed: int = 0,
         eval_freq: int = DEFAULT_EVAL_FREQ, eval_episodes: int = DEFAULT_EVAL_EPISODES,
         max_wall_s: float = DEFAULT_MAX_WALL_S, max_steps: int | None = None,
@@ -577,7 +567,7 @@ def _train(out: Path, cfg: TrainConfig, seed: int, eval_freq: int, eval_episodes
     from stable_baselines3.common.logger import Logger, make_output_format
 
     from pam_gym.baselines.config import algo_arguments
-    from pam_gym.baselines.train import ENV_ID, make_train_env
+    from pam_gym.baselines.train import ENV_ID, _versions, make_train_env
     from pam_gym.baselines.vec_env import pin_torch_threads
     from pam_gym.threads import IdleCores
 
