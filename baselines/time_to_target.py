@@ -51,23 +51,23 @@ what ``pam-bench`` reports).
 **Written to** ``--out`` (a pam-train-style run folder: ``pam-eval --controller ppo
 --model OUT`` scores its ``model.zip``):
 
-=========================  ==============================================================
-file                       content
-=========================  ==============================================================
-``time-to-target-run.json``  written first: marks the folder as this command's, for ``--force``
-``config.yml``             the config, as pam-train copies it
-``checkpoints/``           each evaluated policy, ``model_<n>_steps.zip`` and
-                           ``model_vecnormalize_<n>_steps.pkl``
-``model.zip``              the last policy scored (the one that reached the target, if it
-                           did), with ``vecnormalize.pkl``: its figures are the result's
-``best_model.zip``         the evaluated policy with the lowest figure (with
-                           ``best_vecnormalize.pkl``)
-``model_card.json``        pam-train's card (algorithm, env, hyperparameters, seeds,
-                           command, wall time, versions) plus ``time_to_target``
-``time_to_target.csv``     one row per evaluation (:data:`CSV_COLUMNS`)
-``time_to_target.json``    the result: figures, times, load, the printed line
+=============================  ==========================================================
+file                           content
+=============================  ==========================================================
+``time-to-target-run.json``    written first: marks the folder as this command's (``--force``)
+``config.yml``                 the config, as pam-train copies it
+``checkpoints/``               each evaluated policy, ``model_<n>_steps.zip`` and
+                               ``model_vecnormalize_<n>_steps.pkl``
+``model.zip``                  the last policy scored (the one that reached the target, if it
+                               did), with ``vecnormalize.pkl``: its figures are the result's
+``best_model.zip``             the evaluated policy with the lowest figure (with
+                               ``best_vecnormalize.pkl``)
+``model_card.json``            pam-train's card (algorithm, env, hyperparameters, seeds,
+                               command, wall time, versions) plus ``time_to_target``
+``time_to_target.csv``         one row per evaluation (:data:`CSV_COLUMNS`)
+``time_to_target.json``        the result: figures, times, load, the printed line
 ``progress.csv``, ``log.txt``  SB3's training log
-=========================  ==============================================================
+=============================  ==========================================================
 
 ``--out`` must be new or empty; ``--force`` replaces an earlier run of this command
 there, and only that: a folder holding its marker and nothing this command does not
