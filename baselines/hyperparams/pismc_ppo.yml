@@ -17,10 +17,10 @@
 #   2048 policy steps = 20480 env steps at 1 kHz), batch 512, 5 epochs; the rest as
 #   ppo_integral.yml. log_std_init -1: the correction explores at about a third of its
 #   bound.
-# - n_timesteps 6e5 policy steps (6e6 env steps at 1 kHz): the budget of the shipped seeds,
+# - n_timesteps 4e5 policy steps (4e6 env steps at 1 kHz): the budget of the shipped seeds,
 #   a few minutes each on a 2-core machine.
 PAM-Track-v0:
-  n_timesteps: !!float 6e5
+  n_timesteps: !!float 4e5
   policy: 'MlpPolicy'
   n_envs: 16
   env_kwargs:
