@@ -68,6 +68,9 @@ __all__ = [
     "agreement_voltages",
     "integrator_agreement",
     "substep_convergence",
+    "THROUGHPUT_SIZES",
+    "THROUGHPUT_STEPS",
+    "vector_throughputs",
     "main",
 ]
 
@@ -353,7 +356,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Print the antagonistic joint's check figures (docs/joint.md).")
     parser.add_argument("--skip-integrator", action="store_true",
                         help="leave out the LSODA agreement runs (about 20 s)")
+    parser.add_argument("--throughput", action="store_true",
+                        help="print only the native vector env's throughput beside "
+                             "PAM-Track-v0's (one thread, best of 3 rounds each)")
     args = parser.parse_args(argv)
+    if args.throughput:
+        print("Native vector envs, one thread, env-steps/s (best of 3 alternating rounds of "
+              f"{THROUGHPUT_STEPS} steps; random references, lab fidelity)")
+        print("  num_envs   PAM-Joint-v0   PAM-Track-v0   joint / track")
+        for n, joint_rate, track_rate in vector_throughputs():
+            print(f"  {n:8d}   {joint_rate:12.4g}   {track_rate:12.4g}   "
+                  f"{joint_rate / track_rate:13.3f}")
+        return 0
     joint = JointParams()
     p, q = joint.muscle.as_array(), joint.as_array()
     lo, hi = joint.contraction_range_m
@@ -419,6 +433,51 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n, th, pr in substep_convergence(joint, fixed, exact, bw):
             print(f"  {n:16d}   {th:11.3g}   {pr:13.3g}")
     return 0
+
+
+#: Batch sizes and timed steps of :func:`vector_throughputs`.
+THROUGHPUT_SIZES = (16, 256, 1024)
+THROUGHPUT_STEPS = 400
+
+
+def vector_throughputs(sizes: Sequence[int] = THROUGHPUT_SIZES, steps: int = THROUGHPUT_STEPS,
+                       rounds: int = 3) -> list[tuple[int, float, float]]:
+    """Env-steps per second of the native vector envs of PAM-Joint-v0 and PAM-Track-v0.
+
+    Each rate is :func:`pam_gym.joint_vector_env.throughput` (and the same protocol on
+    :class:`pam_gym.vector_env.PAMTrackVectorEnv`) on one thread, the best of ``rounds``
+    rounds that alternate between the two envs, so that a load on the machine falls on
+    both alike.
+
+    :return: rows (num_envs, joint env-steps/s, track env-steps/s).
+    """
+    from pam_gym.joint_vector_env import throughput
+
+    rows = []
+    for n in sizes:
+        joint_best = track_best = 0.0
+        for r in range(rounds):
+            joint_best = max(joint_best, throughput(n, steps, num_threads=1, seed=r))
+            track_best = max(track_best, _track_throughput(n, steps, seed=r))
+        rows.append((n, joint_best, track_best))
+    return rows
+
+
+def _track_throughput(num_envs: int, steps: int, seed: int) -> float:
+    """:func:`pam_gym.joint_vector_env.throughput`'s protocol on PAM-Track-v0's vector env."""
+    import time
+
+    from pam_gym.vector_env import PAMTrackVectorEnv
+
+    env = PAMTrackVectorEnv(num_envs, num_threads=1)
+    env.reset(seed=seed)
+    actions = np.random.default_rng(seed).uniform(-0.2, 0.2, (num_envs, 1))
+    for _ in range(20):
+        env.step(actions)
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    return num_envs * steps / (time.perf_counter() - start)
 
 
 def joint_lab_bandwidth() -> float:

@@ -2,9 +2,12 @@
 
 The joint's counterpart of :mod:`pam_gym.kernel`, on the same design. A step of one joint
 is three phases: :func:`_begin_step` checks and clips both actions and holds the two
-valve commands; :func:`_integrate` advances the joint over the control period with
-:func:`pam_gym.joint_dynamics.advance_joint` itself (the physics is not copied: the
-kernel calls it on the state slots of ``sim``); :func:`_end_step` advances the time,
+valve commands; :func:`_integrate` advances the joint over the control period by
+exactly the operations of :func:`pam_gym.joint_dynamics.advance_joint` on its right-hand
+side :func:`pam_gym.joint_dynamics.joint_derivative` (the muscles' physics is called,
+not copied; the RK4 loop is written out so that the envs of a block of :data:`LANES`
+integrate in lockstep, as :func:`pam_gym.kernel._integrate` does for the linear rig, and
+a test holds it to ``advance_joint`` bit for bit); :func:`_end_step` advances the time,
 evaluates the reference (:func:`pam_gym.references.evaluate_segment`), reads the encoder
 and both pressure sensors (:func:`pam_gym.sensors.measure`), writes the observation
 (:func:`pam_gym.joint_observation.fill_joint_observation`) and the reward
@@ -63,9 +66,9 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from pam_gym._index import PATM, U_MAX
+from pam_gym._index import PATM, PS, U_MAX
 from pam_gym.errors import SimulationError
-from pam_gym.joint_dynamics import advance_joint, in_range, joint_substeps
+from pam_gym.joint_dynamics import in_range, joint_derivative, joint_substeps
 from pam_gym.joint_lab import JointLabConfig
 from pam_gym.joint_observation import fill_joint_observation, joint_reward
 from pam_gym.kernel import (  # the status bits: one definition for both tasks
@@ -82,6 +85,7 @@ from pam_gym.valve import spool_decay
 
 __all__ = [
     "N_SIM",
+    "LANES",
     "NOISE_BLOCK",
     "NOISE_COLUMNS",
     "INFO_SLOTS",
@@ -132,6 +136,13 @@ INFO_KEYS: tuple[str, ...] = tuple(INFO_SLOTS)
 REPORT_SLOTS: tuple[int, ...] = (*INFO_SLOTS.values(), REWARD)
 _REPORT_SLOTS = np.array(REPORT_SLOTS, dtype=np.int64)
 _N_REPORTED = max(REPORT_SLOTS) + 1
+
+#: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
+#: the linear rig's :data:`pam_gym.kernel.LANES`. Timed at 1, 2, 4 and 8 on 256 envs (one
+#: thread, best of 7 rounds of 400 steps, two passes) on a machine loaded by other jobs
+#: (load 5-6 on 2 cores), every count fell within 433k .. 650k env-steps/s and no count
+#: won both passes: to be chosen again on a quiet machine.
+LANES = 4
 
 #: Rows of standard normals drawn at once from the env's Generator.
 NOISE_BLOCK = 512
@@ -214,7 +225,7 @@ def reset_one(sim, p, q, breaks, coefs, sines, noise, obs):
     _reset(sim, p, q, breaks, coefs, sines, noise, obs)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy")
 def step_one(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
     """One control period of one env (module docs); returns the status bits.
 
@@ -225,10 +236,17 @@ def step_one(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
     :param a1, a2: the raw actions on valves 1 and 2 (clipped to [-1, 1]).
     :return: OR of TERMINATED, TRUNCATED, NOISE_EXHAUSTED, BAD_ACTION, NONFINITE.
     """
+    return _step_one(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2,
+                     np.empty((_N_SCRATCH, 1)))
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _step_one(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2, w):
     status = _begin_step(sim, p, a1, a2)
     if status:
         return status
-    _integrate(sim, p, q)
+    _integrate(sim.reshape((1, N_SIM)), p.reshape((1, p.shape[0])),
+               q.reshape((1, q.shape[0])), 0, 1, w)
     return _end_step(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2)
 
 
@@ -326,13 +344,127 @@ def _begin_step(sim, p, a1, a2):
     return 0
 
 
+# Rows of the integrator's scratch array (one column per env of a block).
+_STH, _SOM, _SPA, _SPB, _SS1, _SS2, _SU1, _SU2, _SH, _SHALF, _SN = range(11)
+_SK1, _SK2, _SK3 = 11, 15, 19  # four rows each: theta, omega, P1, P2 slopes
+_N_SCRATCH = 23
+
+
 @njit(cache=True, inline="always")
-def _integrate(sim, p, q):
-    """Phase 2: :func:`pam_gym.joint_dynamics.advance_joint` on the state slots of ``sim``
-    (SUBSTEPS sub-steps of H seconds, the commands VOLTAGE1, VOLTAGE2 held, the spools'
-    lag SPOOL_HALF)."""
-    advance_joint(sim[THETA:U_SPOOL2 + 1], sim[VOLTAGE1], sim[VOLTAGE2], sim[H],
-                  int(sim[SUBSTEPS]), sim[SPOOL_HALF], p, q)
+def _integrate(sims, params, joints, e0, e1, w):
+    """Phase 2: advance the joints of envs e0 .. e1 - 1 over one period, in lockstep.
+
+    Each env takes its SUBSTEPS RK4 sub-steps of H seconds with its commands VOLTAGE1,
+    VOLTAGE2 held and its spools' lag SPOOL_HALF: exactly the operations of
+    :func:`pam_gym.joint_dynamics.advance_joint` in the same order, on the same
+    right-hand side :func:`pam_gym.joint_dynamics.joint_derivative` (a test holds them
+    equal bit for bit). Stage s of every env is computed before stage s + 1 of any, so
+    that the CPU overlaps the envs' independent chains of arithmetic, as
+    :func:`pam_gym.kernel._integrate` does for the linear rig. The state and the stage
+    slopes live in ``w`` (_N_SCRATCH, >= e1 - e0), one column per env.
+    """
+    m = e1 - e0
+    n_max = 0
+    for j in range(m):
+        sim = sims[e0 + j]
+        half = sim[SPOOL_HALF]
+        w[_STH, j] = sim[THETA]
+        w[_SOM, j] = sim[OMEGA]
+        w[_SPA, j] = sim[P1]
+        w[_SPB, j] = sim[P2]
+        w[_SU1, j] = sim[VOLTAGE1]
+        w[_SU2, j] = sim[VOLTAGE2]
+        # no lag: the spool is the command (as advance_joint sets it)
+        w[_SS1, j] = sim[U_SPOOL1] if half != 0.0 else sim[VOLTAGE1]
+        w[_SS2, j] = sim[U_SPOOL2] if half != 0.0 else sim[VOLTAGE2]
+        w[_SH, j] = sim[H]
+        w[_SHALF, j] = half
+        w[_SN, j] = sim[SUBSTEPS]
+        n_max = max(n_max, int(sim[SUBSTEPS]))
+    for step in range(n_max):
+        for j in range(m):  # k1 at the start of the sub-step, on the spools s
+            if step < w[_SN, j]:
+                e = e0 + j
+                a, b, c, d = joint_derivative(w[_STH, j], w[_SOM, j], w[_SPA, j], w[_SPB, j],
+                                              w[_SS1, j], w[_SS2, j], params[e], joints[e])
+                w[_SK1, j] = a
+                w[_SK1 + 1, j] = b
+                w[_SK1 + 2, j] = c
+                w[_SK1 + 3, j] = d
+        for j in range(m):  # k2 at the mid-point from k1, on the spools' mid-point values
+            if step < w[_SN, j]:
+                e = e0 + j
+                h = w[_SH, j]
+                u1 = w[_SU1, j]
+                u2 = w[_SU2, j]
+                m1 = u1 + (w[_SS1, j] - u1) * w[_SHALF, j]
+                m2 = u2 + (w[_SS2, j] - u2) * w[_SHALF, j]
+                a, b, c, d = joint_derivative(w[_STH, j] + 0.5 * h * w[_SK1, j],
+                                              w[_SOM, j] + 0.5 * h * w[_SK1 + 1, j],
+                                              w[_SPA, j] + 0.5 * h * w[_SK1 + 2, j],
+                                              w[_SPB, j] + 0.5 * h * w[_SK1 + 3, j],
+                                              m1, m2, params[e], joints[e])
+                w[_SK2, j] = a
+                w[_SK2 + 1, j] = b
+                w[_SK2 + 2, j] = c
+                w[_SK2 + 3, j] = d
+        for j in range(m):  # k3 at the mid-point from k2
+            if step < w[_SN, j]:
+                e = e0 + j
+                h = w[_SH, j]
+                u1 = w[_SU1, j]
+                u2 = w[_SU2, j]
+                m1 = u1 + (w[_SS1, j] - u1) * w[_SHALF, j]
+                m2 = u2 + (w[_SS2, j] - u2) * w[_SHALF, j]
+                a, b, c, d = joint_derivative(w[_STH, j] + 0.5 * h * w[_SK2, j],
+                                              w[_SOM, j] + 0.5 * h * w[_SK2 + 1, j],
+                                              w[_SPA, j] + 0.5 * h * w[_SK2 + 2, j],
+                                              w[_SPB, j] + 0.5 * h * w[_SK2 + 3, j],
+                                              m1, m2, params[e], joints[e])
+                w[_SK3, j] = a
+                w[_SK3 + 1, j] = b
+                w[_SK3 + 2, j] = c
+                w[_SK3 + 3, j] = d
+        for j in range(m):  # k4 at the end from k3, on the spools' end values; the update
+            if step < w[_SN, j]:
+                e = e0 + j
+                p = params[e]
+                h = w[_SH, j]
+                u1 = w[_SU1, j]
+                u2 = w[_SU2, j]
+                half = w[_SHALF, j]
+                full = half * half
+                b1 = u1 + (w[_SS1, j] - u1) * full
+                b2 = u2 + (w[_SS2, j] - u2) * full
+                th, om, pa, pb = w[_STH, j], w[_SOM, j], w[_SPA, j], w[_SPB, j]
+                k4t, k4o, k4a, k4b = joint_derivative(th + h * w[_SK3, j],
+                                                      om + h * w[_SK3 + 1, j],
+                                                      pa + h * w[_SK3 + 2, j],
+                                                      pb + h * w[_SK3 + 3, j], b1, b2, p,
+                                                      joints[e])
+                sixth = h / 6.0
+                w[_STH, j] = th + sixth * (w[_SK1, j] + 2.0 * w[_SK2, j] + 2.0 * w[_SK3, j]
+                                           + k4t)
+                w[_SOM, j] = om + sixth * (w[_SK1 + 1, j] + 2.0 * w[_SK2 + 1, j]
+                                           + 2.0 * w[_SK3 + 1, j] + k4o)
+                pa = pa + sixth * (w[_SK1 + 2, j] + 2.0 * w[_SK2 + 2, j]
+                                   + 2.0 * w[_SK3 + 2, j] + k4a)
+                pb = pb + sixth * (w[_SK1 + 3, j] + 2.0 * w[_SK2 + 3, j]
+                                   + 2.0 * w[_SK3 + 3, j] + k4b)
+                # clamp to [Patm, Ps]: neither valve can push below atmosphere or above supply
+                w[_SPA, j] = min(max(pa, p[PATM]), p[PS])
+                w[_SPB, j] = min(max(pb, p[PATM]), p[PS])
+                w[_SS1, j] = b1
+                w[_SS2, j] = b2
+    for j in range(m):
+        if w[_SN, j] > 0.0:
+            sim = sims[e0 + j]
+            sim[THETA] = w[_STH, j]
+            sim[OMEGA] = w[_SOM, j]
+            sim[P1] = w[_SPA, j]
+            sim[P2] = w[_SPB, j]
+            sim[U_SPOOL1] = w[_SS1, j]
+            sim[U_SPOOL2] = w[_SS2, j]
 
 
 @njit(cache=True, inline="always")
@@ -380,39 +512,40 @@ def _end_step(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions,
-                done, out, terminated, truncated, status):
-    """Envs e0 .. e1 - 1 of :func:`step_batch`; returns (flagged, done) among them."""
+                done, out, terminated, truncated, status, w):
+    """Envs e0 .. e1 - 1 of :func:`step_batch`, :data:`LANES` at a time; returns
+    (flagged, done) among them. ``w`` is the integrator's scratch (_N_SCRATCH, LANES)."""
     n_flag = 0
     n_done = 0
-    for e in range(e0, e1):
-        sim = sims[e]
-        p = params[e]
-        q = joints[e]
-        br = breaks[e][: sizes[e, 0]]
-        co = coefs[e][: sizes[e, 1]]
-        si = sines[e][: sizes[e, 2]]
-        if done[e]:
-            _reset(sim, p, q, br, co, si, noise[e], obs[e])
-            st = 0
-        else:
-            a1 = actions[e, 0]
-            a2 = actions[e, 1]
-            st = _begin_step(sim, p, a1, a2)
-            if st == 0:
-                _integrate(sim, p, q)
-                st = _end_step(sim, p, q, br, co, si, noise[e], obs[e], a1, a2)
-        status[e] = st
-        for r in range(_REPORT_SLOTS.shape[0]):
-            out[r, e] = sim[_REPORT_SLOTS[r]]
-        term = (st & TERMINATED) != 0
-        trunc = (st & TRUNCATED) != 0
-        terminated[e] = term
-        truncated[e] = trunc
-        done[e] = term or trunc
-        if st & NEEDS_HANDLING:
-            n_flag += 1
-        if term or trunc:
-            n_done += 1
+    for b0 in range(e0, e1, LANES):
+        b1 = min(b0 + LANES, e1)
+        for e in range(b0, b1):
+            sim = sims[e]
+            if done[e]:
+                _reset(sim, params[e], joints[e], breaks[e][: sizes[e, 0]],
+                       coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]], noise[e], obs[e])
+                status[e] = 0
+            else:
+                status[e] = _begin_step(sim, params[e], actions[e, 0], actions[e, 1])
+        _integrate(sims, params, joints, b0, b1, w)
+        for e in range(b0, b1):
+            sim = sims[e]
+            if sim[SUBSTEPS] > 0.0:  # stepped: finish the step
+                status[e] = _end_step(sim, params[e], joints[e], breaks[e][: sizes[e, 0]],
+                                      coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]],
+                                      noise[e], obs[e], actions[e, 0], actions[e, 1])
+            st = status[e]
+            for r in range(_REPORT_SLOTS.shape[0]):
+                out[r, e] = sim[_REPORT_SLOTS[r]]
+            term = (st & TERMINATED) != 0
+            trunc = (st & TRUNCATED) != 0
+            terminated[e] = term
+            truncated[e] = trunc
+            done[e] = term or trunc
+            if st & NEEDS_HANDLING:
+                n_flag += 1
+            if term or trunc:
+                n_done += 1
     return n_flag, n_done
 
 
@@ -420,22 +553,25 @@ def _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise
 def _step_serial(sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions, done,
                  out, terminated, truncated, status):
     return _step_range(0, sims.shape[0], sims, params, joints, breaks, coefs, sines, sizes,
-                       noise, obs, actions, done, out, terminated, truncated, status)
+                       noise, obs, actions, done, out, terminated, truncated, status,
+                       np.empty((_N_SCRATCH, LANES)))
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _step_parallel(threads, sims, params, joints, breaks, coefs, sines, sizes, noise, obs,
                    actions, done, out, terminated, truncated, status):
-    # One contiguous share of the envs per thread (static: which thread steps which env
+    # One contiguous share of whole blocks per thread (static: which thread steps which env
     # changes nothing in the numbers).
     n = sims.shape[0]
+    n_blocks = (n + LANES - 1) // LANES
     n_flag = 0
     n_done = 0
     for c in prange(threads):
-        e0 = c * n // threads
-        e1 = (c + 1) * n // threads
+        e0 = min(n, (c * n_blocks // threads) * LANES)
+        e1 = min(n, ((c + 1) * n_blocks // threads) * LANES)
         f, d = _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise,
-                           obs, actions, done, out, terminated, truncated, status)
+                           obs, actions, done, out, terminated, truncated, status,
+                           np.empty((_N_SCRATCH, LANES)))
         n_flag += f
         n_done += d
     return n_flag, n_done

@@ -137,13 +137,12 @@ def test_leaving_the_contraction_range_terminates():
 
 
 def test_the_sim_slots_are_distinct_and_the_state_of_advance_joint_is_contiguous():
-    names = [k for k, v in vars(joint_kernel).items()
-             if k.isupper() and isinstance(v, int) and not k.startswith("_")
-             and k not in ("N_SIM", "NOISE_BLOCK", "NOISE_COLUMNS", "TERMINATED", "TRUNCATED",
-                           "NOISE_EXHAUSTED", "BAD_ACTION", "NONFINITE", "NEEDS_HANDLING",
-                           "PATM", "U_MAX")]  # the last two: the muscle array's
+    names = ("TIME THETA OMEGA P1 P2 U_SPOOL1 U_SPOOL2 THETA_REF VOLTAGE1 VOLTAGE2 REWARD DT H "
+             "N_SUB SPOOL_HALF SUBSTEPS ANG_STD ANG_Q PR_STD PR_Q W_U W_DU N_STEPS STEP NOISE_I "
+             "THETA_MEAS_PREV ACTION1_PREV ACTION2_PREV PRE_THETA PRE_OMEGA PRE_P1 PRE_P2 PRE_U1 "
+             "PRE_U2 RATE SEGMENT REST_THETA REST_P1 REST_P2").split()
     slots = [getattr(joint_kernel, k) for k in names]
-    assert len(set(slots)) == len(slots) and max(slots) == joint_kernel.N_SIM - 1
+    assert sorted(slots) == list(range(joint_kernel.N_SIM))  # every slot named once
     offset = joint_kernel.THETA
     for name in ("THETA", "OMEGA", "P1", "P2", "U_SPOOL1", "U_SPOOL2"):
         assert getattr(joint_kernel, name) == offset + getattr(joint_dynamics, name)
@@ -190,3 +189,27 @@ def test_the_observation_decodes_back_to_si_units():
 def test_the_reward_is_the_angle_error_in_0_05_rad_and_both_valves_effort():
     r = joint_reward(0.1, 0.0, 0.5, -1.0, 0.0, 0.0, 0.01, 0.05)
     assert r == pytest.approx(-2.0 - 0.01 * 1.25 - 0.05 * 1.25)
+
+
+def test_lockstep_integration_is_advance_joint_bit_for_bit_for_every_env_of_a_block():
+    rng = np.random.default_rng(3)
+    n = 11
+    sims, params, joints, *_ = _random_joints(n, rng)
+    for e in range(n):
+        sim = sims[e]
+        sim[joint_kernel.VOLTAGE1], sim[joint_kernel.VOLTAGE2] = rng.uniform(-2.5, 2.5, 2)
+        sim[joint_kernel.SUBSTEPS] = 0.0 if e % 5 == 2 else sim[joint_kernel.N_SUB] * (1 + e % 3)
+    assert len(set(sims[:, joint_kernel.SUBSTEPS])) >= 3  # the lanes of a block differ
+    expected = sims.copy()
+    for e in range(n):
+        sim = expected[e]
+        if sim[joint_kernel.SUBSTEPS] > 0:
+            advance_joint(sim[joint_kernel.THETA:joint_kernel.U_SPOOL2 + 1],
+                          sim[joint_kernel.VOLTAGE1], sim[joint_kernel.VOLTAGE2],
+                          sim[joint_kernel.H], int(sim[joint_kernel.SUBSTEPS]),
+                          sim[joint_kernel.SPOOL_HALF], params[e], joints[e])
+    got = sims.copy()
+    w = np.empty((joint_kernel._N_SCRATCH, joint_kernel.LANES))
+    for e0 in range(0, n, joint_kernel.LANES):
+        joint_kernel._integrate(got, params, joints, e0, min(e0 + joint_kernel.LANES, n), w)
+    np.testing.assert_array_equal(got, expected)  # envs with SUBSTEPS = 0 untouched too
