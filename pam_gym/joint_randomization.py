@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pam_gym.joint import JointParams
+from pam_gym.joint import JointParams, holding_pressures
 from pam_gym.joint_lab import JointLabConfig
 from pam_gym.lab import LabConfig
 from pam_gym.params import PAMParams, resolve_params
@@ -148,13 +148,16 @@ class JointRandomization:
         return (dataclasses.replace(joint, **joint_changes),
                 lab.replace(**lab_changes) if lab_changes else lab)
 
-    def check(self, joint: JointParams) -> None:
+    def check(self, joint: JointParams, pressure_sum_pa: float | None = None) -> None:
         """Fail now if some joint inside the ranges is not valid.
 
         Every corner of the joint fields' ranges together with every corner of the
-        muscles' plant ranges is built and validated as a :class:`JointParams`.
+        muscles' plant ranges is built and validated as a :class:`JointParams`; with
+        ``pressure_sum_pa``, each corner must also hold +-theta_max at rest at that
+        co-contraction (:func:`pam_gym.joint.holding_pressures`), as a reset needs.
 
         :param joint: the nominal joint the env will randomise.
+        :param pressure_sum_pa: the env's co-contraction, Pa, or None (not checked).
         :raises ValueError: naming the corner and what is violated.
         """
         axes = []
@@ -174,8 +177,11 @@ class JointRandomization:
         for muscle, described_muscle in muscles:
             for corner in itertools.product(*axes):
                 try:
-                    dataclasses.replace(joint, muscle=muscle,
-                                        **{field: v for _, field, v, _ in corner})
+                    drawn = dataclasses.replace(joint, muscle=muscle,
+                                                **{field: v for _, field, v, _ in corner})
+                    if pressure_sum_pa is not None:
+                        for theta in (-drawn.theta_max, drawn.theta_max):
+                            holding_pressures(drawn, theta, pressure_sum_pa)
                 except ValueError as err:
                     described = ", ".join(f"{name} = {v / to_si:g}"
                                           for name, _, v, to_si in corner)
@@ -214,10 +220,11 @@ def _muscle_corners(dr: DomainRandomization, joint: JointParams) -> list[tuple[P
     return out
 
 
-def resolve_joint_randomization(randomize: bool | JointRandomization,
-                                joint: JointParams) -> JointRandomization | None:
+def resolve_joint_randomization(randomize: bool | JointRandomization, joint: JointParams,
+                                pressure_sum_pa: float | None = None
+                                ) -> JointRandomization | None:
     """``False`` -> None, ``True`` -> the default ranges, or a ``JointRandomization``;
-    checked against ``joint`` (:meth:`JointRandomization.check`).
+    checked against ``joint`` and the co-contraction (:meth:`JointRandomization.check`).
 
     :raises ValueError: any other value, or ranges that reach an impossible joint.
     """
@@ -232,5 +239,5 @@ def resolve_joint_randomization(randomize: bool | JointRandomization,
             f"randomize = {randomize!r} must be False, True (the documented default ranges) "
             "or a pam_gym.joint_randomization.JointRandomization"
         )
-    jr.check(joint)
+    jr.check(joint, pressure_sum_pa)
     return jr

@@ -158,7 +158,7 @@ def resolve_joint_settings(
         except ValueError as err:
             raise ValueError(f"co_contraction_pa = {s:g} cannot hold the joint at rest over "
                              f"+-theta_max: {err}") from None
-    randomization = resolve_joint_randomization(randomize, joint)
+    randomization = resolve_joint_randomization(randomize, joint, s)
     return JointSettings(joint, lab, hz, (weights[0], weights[1]), duration, randomization,
                          rest, s)
 
@@ -204,6 +204,7 @@ def rest_state(joint: JointParams, theta: float,
     :return: (theta rad, P1 Pa absolute, P2 Pa absolute), from
         :func:`pam_gym.joint.holding_pressures` at the co-contraction.
     """
+    # the ends of a random reference are +-theta_max up to a float's rounding
     theta = max(-joint.theta_max, min(joint.theta_max, float(theta)))
     g1, g2 = holding_pressures(joint, theta, co_contraction_pa)
     return theta, g1 + joint.muscle.Patm, g2 + joint.muscle.Patm

@@ -24,8 +24,10 @@ from pam_gym.joint_observation import (
     REWARD_ANGLE_SCALE_RAD,
     decode_joint,
 )
+from pam_gym.joint_randomization import JointRandomization
 from pam_gym.joint_references import JOINT_REFERENCE_IDS, paper_joint_reference
 from pam_gym.joint_render import FRAME_SHAPE
+from pam_gym.randomization import DomainRandomization
 from pam_gym.references import PAPER_REFERENCE_IDS, hold, make_reference
 from pam_gym.registration import JOINT_ENV_ID
 
@@ -223,10 +225,17 @@ def test_a_bad_action_is_refused_and_changes_nothing(action, error, match):
     ({"co_contraction_pa": "200"}, "co_contraction_pa"),
     ({"reward_weights": (0.1,)}, "reward_weights"),
     ({"random_max_rest_s": 0.0}, "random_max_rest_s"),
+    ({"randomize": JointRandomization(pulley_radius_mm=(18.0, 30.0))}, "Narrow that range"),
+    ({"randomize": JointRandomization(link_mass_kg=(0.1, 8.0))}, "holding theta"),
 ])
 def test_bad_arguments_raise_value_error_saying_what_is_wrong(kwargs, match):
     with pytest.raises(ValueError, match=match):
         PAMJointEnv(**kwargs)
+
+
+def test_a_muscle_randomisation_of_what_the_joint_lacks_is_refused():
+    with pytest.raises(ValueError, match="position_noise_um"):
+        JointRandomization(muscle=DomainRandomization(payload_kg=None, stiffness_n_per_mm=None))
 
 
 def test_bad_seeds_and_options_are_refused():
