@@ -359,12 +359,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--throughput", action="store_true",
                         help="print only the native vector env's throughput beside "
                              "PAM-Track-v0's (one thread, best of 3 rounds each)")
+    parser.add_argument("--envs", type=int, nargs="+", default=list(THROUGHPUT_SIZES),
+                        metavar="N", help="batch sizes for --throughput (default: "
+                        + " ".join(map(str, THROUGHPUT_SIZES)) + ")")
+    parser.add_argument("--steps", type=int, default=THROUGHPUT_STEPS,
+                        help=f"timed steps per round for --throughput (default "
+                             f"{THROUGHPUT_STEPS})")
     args = parser.parse_args(argv)
+    if min(args.envs) < 1 or args.steps < 1:
+        parser.error(f"--envs {args.envs} and --steps {args.steps} must be integers >= 1")
     if args.throughput:
         print("Native vector envs, one thread, env-steps/s (best of 3 alternating rounds of "
-              f"{THROUGHPUT_STEPS} steps; random references, lab fidelity)")
+              f"{args.steps} steps; random references, lab fidelity)")
         print("  num_envs   PAM-Joint-v0   PAM-Track-v0   joint / track")
-        for n, joint_rate, track_rate in vector_throughputs():
+        for n, joint_rate, track_rate in vector_throughputs(args.envs, args.steps):
             print(f"  {n:8d}   {joint_rate:12.4g}   {track_rate:12.4g}   "
                   f"{joint_rate / track_rate:13.3f}")
         return 0

@@ -129,3 +129,15 @@ def test_throughput_counts_env_steps_per_second():
     assert throughput(4, 20) > 0.0
     with pytest.raises(ValueError, match="steps"):
         throughput(4, 0)
+
+
+def test_the_throughput_command_prints_joint_and_track_rates_and_refuses_bad_sizes(capsys):
+    from pam_gym.joint_checks import main, vector_throughputs
+
+    rows = vector_throughputs((4,), 10, rounds=1)
+    assert rows[0][0] == 4 and rows[0][1] > 0.0 and rows[0][2] > 0.0
+    assert main(["--throughput", "--envs", "4", "--steps", "10"]) == 0
+    assert "PAM-Joint-v0   PAM-Track-v0" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--throughput", "--envs", "0"])
+    assert exit_info.value.code == 2
