@@ -21,32 +21,33 @@ bit for bit whatever the path, the neighbours and the thread count.
 Everything an env needs between steps lives in one float64 vector ``sim`` of length
 :data:`N_SIM`:
 
-=======================  =====================================================  ==========
-slots                    meaning                                                unit
-=======================  =====================================================  ==========
-TIME                     time of the current observation t_k = k / control_hz   s
-THETA ... U_SPOOL2       the joint's state (``THETA:U_SPOOL2 + 1`` is the       rad, rad/s,
-                         state of ``advance_joint``: angle, rate, P1, P2,       Pa, Pa, V, V
-                         both spools)
-THETA_REF                reference theta_D(t_k)                                 rad
-VOLTAGE1, VOLTAGE2       the valve commands of the last period (clipped)        V
-REWARD                   reward of the last step                                1
-DT, H, N_SUB             control period, sub-step, sub-steps per period         s, s, 1
-SPOOL_HALF               exp(-H / (2 tau)) of the spools' lag, 0 for none       1
-SUBSTEPS                 sub-steps the env integrates in this step (0: none)    1
-ANG_STD, ANG_Q           angle noise (1 sigma) and quantum                      rad
-PR_STD, PR_Q             pressure noise (1 sigma) and quantum                   Pa
-W_U, W_DU                reward weights                                         1
-N_STEPS, STEP            episode length, steps taken since reset                steps
-NOISE_I                  next unused row of the noise block                     row
-THETA_MEAS_PREV          previous measured angle (for omega_meas)               rad
-ACTION1_PREV, ACTION2_P  previous clipped actions                               1
-PRE_THETA ... PRE_U2     the state before the last step (for error messages)    as THETA..
-RATE                     control rate (t_k = k / RATE)                          Hz
-SEGMENT                  the reference segment that holds TIME                  index
-REST_THETA, REST_P1, ..  the state a reset starts from (at rest at theta_D(0),  rad, Pa, Pa
-                         :func:`pam_gym.joint_settings.rest_state`)
-=======================  =====================================================  ==========
+==========================  ================================================  ============
+slots                       meaning                                           unit
+==========================  ================================================  ============
+TIME                        time of the current observation t_k = k / RATE    s
+THETA ... U_SPOOL2          the joint's state: angle, rate, P1, P2, both      rad, rad/s,
+                            spools (``THETA:U_SPOOL2 + 1`` is the state of    Pa, Pa, V, V
+                            ``advance_joint``, in its order)
+THETA_REF                   reference theta_D(t_k)                            rad
+VOLTAGE1, VOLTAGE2          the valve commands of the last period (clipped)   V
+REWARD                      reward of the last step                           1
+DT, H, N_SUB                control period, sub-step, sub-steps per period    s, s, 1
+SPOOL_HALF                  exp(-H / (2 tau)) of the spools' lag, 0: none     1
+SUBSTEPS                    sub-steps the env integrates this step (0: none)  1
+ANG_STD, ANG_Q              angle noise (1 sigma) and quantum                 rad
+PR_STD, PR_Q                pressure noise (1 sigma) and quantum              Pa
+W_U, W_DU                   reward weights                                    1
+N_STEPS, STEP               episode length, steps taken since reset           steps
+NOISE_I                     next unused row of the noise block                row
+THETA_MEAS_PREV             previous measured angle (for omega_meas)          rad
+ACTION1_PREV, ACTION2_PREV  previous clipped actions                          1
+PRE_THETA ... PRE_U2        the state before the last step (error messages)   as THETA ...
+RATE                        control rate                                      Hz
+SEGMENT                     the reference segment that holds TIME             index
+REST_THETA, REST_P1, _P2    the state a reset starts from: at rest at         rad, Pa, Pa
+                            theta_D(0) (:func:`pam_gym.joint_settings.
+                            rest_state`)
+==========================  ================================================  ============
 
 :data:`INFO_SLOTS` names the ``info`` keys and their slots, :func:`read_report` reads
 ``(reward, info)`` from one ``sim``, :func:`step_batch` writes the :data:`REPORT_SLOTS`
