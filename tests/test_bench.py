@@ -8,9 +8,10 @@ import io
 import math
 import re
 
+import numpy as np
 import pytest
 
-from pam_gym import bench
+from pam_gym import bench, step_cost
 
 TINY = ["--steps", "200", "--vec-steps", "2", "--num-envs", "64", "--rounds", "1",
         "--study-samples", "1", "--study-experiment", "step", "--eval-experiments", "step",
@@ -69,3 +70,43 @@ def test_the_busy_process_runs_during_the_block_and_is_gone_after():
 def test_counts_below_one_are_refused_with_exit_2(flag, capsys):
     assert bench.main([flag, "0"]) == 2
     assert f"--{flag[2:]} = 0 must be >= 1" in capsys.readouterr().err
+
+
+# --- python -m pam_gym.step_cost: the cost of each part of an env-step -----------------
+def test_the_step_cost_command_prints_every_part_in_ns_per_env_step(capsys):
+    assert step_cost.main(["--num-envs", "8", "--rounds", "1"]) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"ns per env-step at 8 envs, one thread .* other processes used "
+                     r"(unknown|[0-9.]+ cores) meanwhile", text)
+    for part in step_cost.PARTS:
+        line = re.search(rf"^  {re.escape(part)} +(-?[0-9.]+)$", text, re.MULTILINE)
+        assert line and math.isfinite(float(line.group(1))), part
+
+
+def test_the_compiled_parts_run_on_copies_and_leave_the_env_alone():
+    timers, env = step_cost.part_timers(8, warmup=5)
+    arrays = (env._sims, env._params, env._noise, env._breaks, env._coefs)
+    before = [a.copy() for a in arrays]
+    for name, timer in timers.items():
+        if name != "env.step":
+            timer()
+    for a, b in zip(arrays, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    timers["env.step"]()  # the one part that steps the env itself
+    assert not np.array_equal(env._sims, before[0])
+
+
+def test_callgrind_dumps_are_read_as_label_and_instruction_count(tmp_path):
+    prefix = tmp_path / "callgrind.out"
+    for i, (label, count) in enumerate([("kernel", 4096000), ("restore", 8192)], start=1):
+        (tmp_path / f"callgrind.out.{i}").write_text(
+            f"version: 1\ndesc: Trigger: Client Request: {label}\nevents: Ir\n"
+            f"fn=(1) ???\n0 5\nsummary: {count}\ntotals: {count}\n")
+    (tmp_path / "callgrind.out.log").write_text("==1== valgrind's log")
+    assert list(step_cost._read_dumps(str(prefix))) == [("kernel", 4096000), ("restore", 8192)]
+
+
+@pytest.mark.parametrize("flag", ["--num-envs", "--rounds", "--reps"])
+def test_step_cost_counts_below_one_are_refused_with_exit_2(flag, capsys):
+    assert step_cost.main([flag, "0"]) == 2
+    assert f"{flag} = 0 must be >= 1" in capsys.readouterr().err
