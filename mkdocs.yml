@@ -94,6 +94,7 @@ nav:
   - Robustness: robustness.md
   - "Tuning (pam-tune)": tuning.md
   - "RL (pam-train)": rl.md
+  - "Time to PISMC's figure": time_to_target.md
   - "Speed (pam-bench)": speed.md
   - Layout: layout.md
   - Generated reports:
