@@ -64,6 +64,7 @@ __all__ = [
     "IdleCores",
     "ThreadPolicy",
     "allowed_cores",
+    "compute_ceiling",
     "main",
 ]
 
@@ -307,6 +308,40 @@ def measure(sizes: Sequence[int], rounds: int, threads: int, seconds: float = 0.
     return rows
 
 
+@numba.njit(parallel=True, cache=True)
+def _powers(shares: int, n: int) -> float:
+    # n powers split into ``shares`` chains, each on its own thread: arithmetic only (no
+    # array is read or written), the kind of work that dominates an env-step.
+    sums = np.zeros(shares)
+    for c in numba.prange(shares):
+        s = 0.0
+        for i in range(n // shares):
+            s += (0.6 + (i & 255) * 0.001 + c * 1e-6) ** 0.7142857142857143
+        sums[c] = s
+    return sums.sum()
+
+
+def compute_ceiling(threads: int, rounds: int, n: int = 2_000_000) -> tuple[float, float]:
+    """Median wall seconds of ``n`` powers on one thread and split over ``threads``
+    (interleaved, ``rounds`` times): how much a second thread can give this machine's
+    arithmetic at all, with no memory traffic and no env around it."""
+    before = numba.get_num_threads()
+    times: dict[int, list[float]] = {1: [], threads: []}
+    try:
+        for k in times:
+            numba.set_num_threads(k)
+            _powers(k, 1000)  # compiled, the pool started
+        for _ in range(rounds):
+            for k, values in times.items():
+                numba.set_num_threads(k)
+                start = time.perf_counter()
+                _powers(k, n)
+                values.append(time.perf_counter() - start)
+    finally:
+        numba.set_num_threads(before)
+    return statistics.median(times[1]), statistics.median(times[threads])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m pam_gym.threads``: serial against parallel steps per batch size."""
     parser = argparse.ArgumentParser(prog="python -m pam_gym.threads",
@@ -340,6 +375,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{'envs':>6} {'1 thread us':>12} {f'{threads} threads us':>12} {'speed-up':>9}")
     for n, serial, parallel in rows:
         print(f"{n:6d} {serial * 1e6:12.1f} {parallel * 1e6:12.1f} {serial / parallel:9.2f}")
+    serial, parallel = compute_ceiling(threads, args.rounds)
+    print(f"arithmetic only (powers, no memory traffic): 1 thread {serial * 1e3:.1f} ms, "
+          f"{threads} threads {parallel * 1e3:.1f} ms, speed-up {serial / parallel:.2f} "
+          "(what a second thread can give at most)")
     print(f"PARALLEL_MIN_ENVS = {PARALLEL_MIN_ENVS}")
     return 0
 

@@ -3,6 +3,7 @@ cores, one per idle core otherwise, a fixed count when asked; the load measureme
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -145,6 +146,10 @@ def test_the_measuring_command_prints_serial_and_parallel_times_per_batch_size(c
         assert serial > 0 and parallel > 0 and speedup == pytest.approx(serial / parallel,
                                                                         abs=0.01)
     assert f"PARALLEL_MIN_ENVS = {PARALLEL_MIN_ENVS}" in out.out
+    ceiling = re.search(r"arithmetic only \(powers, no memory traffic\): 1 thread ([0-9.]+) ms, "
+                        r"\d+ threads ([0-9.]+) ms, speed-up ([0-9.]+)", out.out)
+    assert ceiling and float(ceiling.group(3)) == pytest.approx(
+        float(ceiling.group(1)) / float(ceiling.group(2)), abs=0.02)
 
 
 def test_the_measuring_command_refuses_bad_sizes(capsys):
