@@ -12,8 +12,9 @@
 #   (250k steps, 22.6 min): the gradient steps are most of TD3's cost (the native env
 #   steps all 16 envs in one compiled call), so a quarter of them per env step, over more
 #   varied env steps (16 references at once), is what fits a seed in a few minutes.
-#   (pam-train's action noise is one NormalActionNoise of the action's shape, so the 16
-#   envs get the same noise sample at each step; their references differ.)
+#   (pam-train gives TD3 one NormalActionNoise of the action's shape; SB3's off-policy
+#   setup wraps it in a VectorizedActionNoise when the env has more than one env
+#   (OffPolicyAlgorithm._setup_learn), so each of the 16 envs draws its own noise.)
 # - learning_starts 10000 env steps (625 vector steps of random actions) as td3.yml.
 # - no VecNormalize, as td3.yml (unlike sac_integral.yml): the pilot of this file (100k
 #   env steps, seed 0, 351 s on the shared machine) held poly7_rest with 0.074 mm
