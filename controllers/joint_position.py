@@ -53,8 +53,8 @@ from pam_gym.controllers.joint_drive import (
     drive_constants,
     drive_step,
 )
-from pam_gym.controllers.pid import PID
-from pam_gym.controllers.pismc import PISMC
+from pam_gym.controllers.pid import PID, _pid_step
+from pam_gym.controllers.pismc import PISMC, _pismc_step
 from pam_gym.joint_observation import (
     JOINT_OBS_INDEX,
     JOINT_OBS_SCALES,
@@ -88,6 +88,33 @@ def _carry(obs: np.ndarray, track_cols: np.ndarray, joint_cols: np.ndarray,
             track[i, track_cols[j]] = np.float64(obs[i, joint_cols[j]]) * factors[j]
 
 
+@njit(cache=True)
+def _pismc_joint_step(obs: np.ndarray, track_cols: np.ndarray, joint_cols: np.ndarray,
+                      factors: np.ndarray, track: np.ndarray, law_st: np.ndarray,
+                      law_k: np.ndarray, law_out: np.ndarray, u_col: int,
+                      drive_st: np.ndarray, drive_k: np.ndarray, out: np.ndarray) -> int:
+    """One sample of ``pismc_joint`` for every joint: the carry, PISMC's own kernel, the
+    drive (one compiled call); returns the number of joints with a non-finite command."""
+    _carry(obs, track_cols, joint_cols, factors, track)
+    _pismc_step(track, law_st, law_k, law_out)
+    return drive_step(obs, law_st[:, u_col], drive_st, drive_k, out)
+
+
+@njit(cache=True)
+def _pid_joint_step(obs: np.ndarray, track_cols: np.ndarray, joint_cols: np.ndarray,
+                    factors: np.ndarray, track: np.ndarray, law_st: np.ndarray,
+                    law_k: np.ndarray, law_out: np.ndarray, u_col: int,
+                    drive_st: np.ndarray, drive_k: np.ndarray, out: np.ndarray) -> int:
+    """One sample of ``pid_joint`` (as :func:`_pismc_joint_step`, with PID's kernel)."""
+    _carry(obs, track_cols, joint_cols, factors, track)
+    _pid_step(track, law_st, law_k, law_out)
+    return drive_step(obs, law_st[:, u_col], drive_st, drive_k, out)
+
+
+#: law name -> the compiled sample of the law on the joint
+_JOINT_KERNELS = {"pismc": _pismc_joint_step, "pid": _pid_joint_step}
+
+
 @dataclass(frozen=True)
 class JointCarryGains:
     """How the angle is carried to a length for the law."""
@@ -108,7 +135,8 @@ def _check_joint_spaces(owner: str, observation_space: Any,
     if not isinstance(action_space, gym.spaces.Box) or action_space.shape != (2,):
         raise ValueError(f"{owner} needs PAM-Joint-v0's action space, a Box of shape (2,) "
                          f"(the two valves), got {action_space!r}; pass one joint's space "
-                         "(a vector env's single_action_space)")
+                         "(a vector env's single_action_space); on PAM-Track-v0 use the "
+                         "rig's controller (e.g. 'pismc', 'pid')")
     if not (np.all(action_space.low == -1.0) and np.all(action_space.high == 1.0)):
         raise ValueError(f"{owner} needs the action bounds [-1, 1] of PAM-Joint-v0, got "
                          f"[{action_space.low}, {action_space.high}]")
@@ -178,6 +206,8 @@ class JointPositionController:
         self._k = np.zeros(5)
         self._track = np.zeros((0, OBS_SIZE))
         self._u_col = law_cls.COLUMNS + law_cls.LAST.index("u")
+        self._kernel = _JOINT_KERNELS[law]
+        self._law_out = np.zeros((0, 1), np.float32)
         self._stepped = False
 
     @property
@@ -210,6 +240,7 @@ class JointPositionController:
         self._st = np.zeros((n, DRIVE_COLUMNS + len(DRIVE_LAST)))
         self._k = drive_constants(self.drive_gains, dt_s, self.u_max_v)
         self._track = np.zeros((n, OBS_SIZE))
+        self._law_out = np.zeros((n, 1), np.float32)
         self._stepped = False
 
     def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
@@ -254,14 +285,13 @@ class JointPositionController:
         return self._act(arr[None])[0]
 
     def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
-        _carry(obs, _TRACK_COLS, _JOINT_COLS, self._factors, self._track)
-        law_out = np.empty((obs.shape[0], 1), np.float32)
-        self._stepped = True
-        self.law._stepped = True
-        law_bad = self.law._step(self._track, law_out)
         out = np.empty((obs.shape[0], 2), np.float32)
-        bad = drive_step(obs, self.law._st[:, self._u_col], self._st, self._k, out)
-        if law_bad or bad:
+        self._stepped = True
+        self.law._stepped = True  # its LAST columns hold this sample's internals
+        # a non-finite law command passes the law's clip and is caught by the drive
+        if self._kernel(obs, _TRACK_COLS, _JOINT_COLS, self._factors, self._track,
+                        self.law._st, self.law._k, self._law_out, self._u_col, self._st,
+                        self._k, out):
             rigs = np.flatnonzero(np.isnan(out[:, 0]))
             i = int(rigs[0])
             raise NonFiniteCommandError(
