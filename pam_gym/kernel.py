@@ -61,10 +61,10 @@ LINE_STAGES           the line's delay in RK4 stage steps (half a sub-step)     
 RING_POS              slot of RING holding the spool opening at TIME            index
 SPOOL_STATE           the rig's spool (its lag's state; U_SPOOL: what the flow  V
                       sees, phi times the spool LINE_STAGES stage steps earlier)
-RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)   SI
-RING ...              the line's delay ring: the spool at every stage time      V
 ERR_INT               the running sum of the measured error (the optional       m s
                       observation field ``error_integral``), 0 at the reset
+RIG_Q ...             the packed rig (:meth:`pam_gym.rig.RigConfig.as_array`)   SI
+RING ...              the line's delay ring: the spool at every stage time      V
 ====================  ========================================================  ========
 
 What an env reports after a reset or a step is read from these slots in one place:
@@ -140,10 +140,12 @@ SUBSTEPS = 29
 RIG_ON, VALVE_CMD, LAT_Q0, LAT_Q1, T_GAS = range(30, 35)
 F_H1, F_H2, F_H3, F_H4, F_FRIC = range(35, 40)
 LINE_STAGES, RING_POS, SPOOL_STATE = 40, 41, 42
-RIG_Q = 43  # N_Q slots
+ERR_INT = 43
+# The slots above are all a lab env's step reads or writes: they come first, so that
+# its step touches the first six cache lines of its row and none of the rig's.
+RIG_Q = 44  # N_Q slots
 RING = RIG_Q + N_Q  # DELAY_RING_SLOTS slots
-ERR_INT = RING + DELAY_RING_SLOTS
-N_SIM = ERR_INT + 1
+N_SIM = RING + DELAY_RING_SLOTS
 
 #: Envs integrated in lockstep by one block of :func:`step_batch` (:func:`_integrate`):
 #: of 1, 2, 4 and 8, 4 was the fastest on the project's machine.

@@ -127,3 +127,22 @@ def test_the_batch_report_gives_each_info_key_its_row_of_out_and_the_rewards_las
         np.testing.assert_array_equal(info[key], out[r])
     assert kernel.REPORT_SLOTS[-1] == kernel.REWARD
     np.testing.assert_array_equal(rewards, out[-1])
+
+
+def test_a_lab_step_reads_and_writes_only_the_slots_before_the_rigs():
+    # The lab path's slots come first (the module's table), so that a lab env's step
+    # touches the first cache lines of its row: the rig's slots and the delay ring are
+    # neither read (NaN there changes nothing) nor written.
+    envs = [PAMTrackVectorEnv(num_envs=9, randomize=True, random_duration_s=0.2,
+                              error_integral=True, num_threads=1) for _ in range(2)]
+    actions = np.random.default_rng(2).uniform(-1.2, 1.2, (400, 9, 1))
+    for env in envs:
+        env.reset(seed=4)
+    envs[1]._sims[:, kernel.RIG_Q:] = np.nan
+    for a in actions:  # through autoresets and noise refills
+        results = [env.step(a) for env in envs]
+        for got, expected in zip(results[1][:4], results[0][:4], strict=True):
+            np.testing.assert_array_equal(got, expected)
+    assert np.isnan(envs[1]._sims[:, kernel.RIG_Q:]).all()
+    # ... and they fit in six 64-byte cache lines from any 16-byte aligned row start
+    assert kernel.ERR_INT < kernel.RIG_Q and kernel.RIG_Q * 8 <= 6 * 64 - 16
