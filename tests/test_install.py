@@ -82,6 +82,27 @@ def test_wheel_holds_only_the_pam_gym_namespace(wheel: Path) -> None:
     assert "pam_gym/baselines/hyperparams/sac.yml" in names
 
 
+#: The data folders the wheel must carry whole: tracked folder -> its path in the wheel.
+DATA_FOLDERS = {"baselines/policies": "pam_gym/baselines/policies",
+                "baselines/hyperparams": "pam_gym/baselines/hyperparams",
+                "eval/tuned": "pam_gym/eval/tuned"}
+
+
+def test_wheel_ships_every_shipped_agent_hyperparameter_and_gains_file(wheel: Path) -> None:
+    """Every tracked file of the shipped agents (each family's agent and training seeds),
+    the hyperparameter files and the tuned gains is in the wheel: a non-editable install
+    scores ``ppo`` with its five seeds as the repository does."""
+    with zipfile.ZipFile(wheel) as whl:
+        names = set(whl.namelist())
+    for folder, packaged in DATA_FOLDERS.items():
+        listed = subprocess.run(["git", "ls-files", "-z", folder], cwd=ROOT,
+                                capture_output=True, check=True)
+        tracked = [n for n in listed.stdout.decode().split("\0") if n]
+        assert tracked, folder
+        missing = [n for n in tracked if packaged + n[len(folder):] not in names]
+        assert not missing, missing
+
+
 @pytest.mark.parametrize("name", SHADOWS)
 def test_old_top_level_names_do_not_import_from_the_wheel(venv: Path, tmp_path: Path,
                                                           name: str) -> None:
