@@ -94,6 +94,7 @@ nav:
   - Robustness: robustness.md
   - "Tuning (pam-tune)": tuning.md
   - "RL (pam-train)": rl.md
+  - "RL on the rig tier": rl_rig.md
   - "Time to PISMC's figure": time_to_target.md
   - "Speed (pam-bench)": speed.md
   - Layout: layout.md
@@ -108,6 +109,7 @@ nav:
       - "The verdict: two tiers": verdict/verdict.md
       - "Robustness, rig tier: as shipped": robustness_rig_shipped/report.md
       - "Robustness, rig tier: tuned": robustness_rig/report.md
+      - "Robustness, rig tier: the agents": robustness_rig_agents/report.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md
