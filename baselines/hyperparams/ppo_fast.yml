@@ -19,8 +19,8 @@
 #   time-to-target run scores on are drawn with these env_kwargs (env seeds 10000, ...),
 #   the family pam-train and pam-tune train on by default.
 # - error_integral: true, as the shipped seeds (integral action for the rests).
-# - n_timesteps 5e6: time_to_target's default step cap; at the 9-13 k env steps/s
-#   measured on this machine under load it comes after about 400-600 s, by the default
+# - n_timesteps 5e6: time_to_target's default step cap; at the 9-17 k env steps/s
+#   measured on this machine under load it came after 314-414 s, before the default
 #   wall-time cap of 600 s (docs/time_to_target.md).
 # Kept from ppo.yml: VecNormalize, gamma 0.99 at 100 Hz, gSDE, [64, 64] tanh nets.
 PAM-Track-v0:
