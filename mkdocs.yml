@@ -95,6 +95,7 @@ nav:
   - "Tuning (pam-tune)": tuning.md
   - "RL (pam-train)": rl.md
   - "RL on the rig tier": rl_rig.md
+  - "Residual RL on PISMC": rl_residual.md
   - "Time to PISMC's figure": time_to_target.md
   - "Speed (pam-bench)": speed.md
   - Layout: layout.md
@@ -103,6 +104,8 @@ nav:
       - "pam-eval: over training seeds": results/aggregate.md
       - "PPO, five seeds": rl_seeds/report.md
       - "PPO, five seeds: over training seeds": rl_seeds/aggregate.md
+      - "pismc+ppo, five seeds": rl_residual/report.md
+      - "pismc+ppo, five seeds: over training seeds": rl_residual/aggregate.md
       - "Robustness: 200 plants": robustness/report.md
       - "Sweep: viscous damping": sweep_damping/report.md
       - "Calibration: the rig tier": calibration/rig/residuals.md
