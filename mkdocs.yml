@@ -102,8 +102,8 @@ nav:
   - Generated reports:
       - "pam-eval: seven controllers": results/report.md
       - "pam-eval: over training seeds": results/aggregate.md
-      - "PPO, five seeds": rl_seeds/report.md
-      - "PPO, five seeds: over training seeds": rl_seeds/aggregate.md
+      - "PPO, SAC and TD3, five seeds each": rl_seeds/report.md
+      - "PPO, SAC and TD3: over training seeds": rl_seeds/aggregate.md
       - "pismc+ppo, five seeds": rl_residual/report.md
       - "pismc+ppo, five seeds: over training seeds": rl_residual/aggregate.md
       - "Robustness: 200 plants": robustness/report.md
