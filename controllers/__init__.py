@@ -80,14 +80,9 @@ register_lazy("pid_joint", "pam_gym.controllers.joint_position:pid_joint")
 # The RL baselines, one per row of the family table: imported (with torch) only when made.
 def _register_families() -> None:
     from pam_gym.baselines.families import FAMILIES
-    from pam_gym.controllers import registry
 
     for family in FAMILIES.values():
-        if "+" in family.name:
-            # registry's name rule has no "+" yet; the table's names are checked there
-            registry._add(family.name, family.factory, False)
-        else:
-            register_lazy(family.name, family.factory)
+        register_lazy(family.name, family.factory)
 
 
 _register_families()

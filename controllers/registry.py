@@ -31,7 +31,7 @@ ENTRY_POINT_GROUP = "pam_gym.controllers"
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.\-]*$")
+_NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_.+\-]*$")
 _SPEC_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 _registry: dict[str, Callable[..., Any] | str] = {}
 _entry_points_loaded = False
@@ -42,7 +42,7 @@ def _check_name(name: str) -> str:
     if not isinstance(name, str) or not _NAME_RE.match(name):
         raise ValueError(
             f"controller name {name!r} must be a non-empty lower-case string of letters, "
-            "digits, '_', '.', '-' (e.g. 'my_pid')"
+            "digits, '_', '.', '+', '-' (e.g. 'my_pid', 'pismc+ppo')"
         )
     return name
 
