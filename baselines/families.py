@@ -18,6 +18,8 @@ family          algorithm  hyperparameter file       what it is
 ``pismc+ppo``   PPO        ``pismc_ppo.yml``         residual RL: PPO's bounded correction
                                                      added to PISMC's command
                                                      (:mod:`pam_gym.baselines.residual`)
+``sac_rig``     SAC        ``sac_rig.yml``           SAC trained on the rig tier
+``td3_rig``     TD3        ``td3_rig.yml``           TD3 trained on the rig tier
 ==============  =========  ========================  ==========================================
 
 ``pam-train --algo`` takes the SB3 algorithm (:data:`pam_gym.baselines.config.ALGOS`);
@@ -114,6 +116,8 @@ FAMILIES: dict[str, PolicyFamily] = {f.name: f for f in (
     PolicyFamily("ppo_rig", "ppo", "ppo_rig.yml", description="PPO trained on the rig tier"),
     PolicyFamily("pismc+ppo", "ppo", "pismc_ppo.yml", residual_on="pismc",
                  description="residual RL: PPO's bounded correction to PISMC's command"),
+    PolicyFamily("sac_rig", "sac", "sac_rig.yml", description="SAC trained on the rig tier"),
+    PolicyFamily("td3_rig", "td3", "td3_rig.yml", description="TD3 trained on the rig tier"),
 )}
 #: The family names, in table order.
 FAMILY_NAMES: tuple[str, ...] = tuple(FAMILIES)
