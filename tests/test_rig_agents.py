@@ -1,5 +1,6 @@
-"""The hard tier's agents: PPO trained on the rig tier with domain randomisation
-(``baselines/hyperparams/ppo_rig.yml``, the ``ppo_rig`` family), and a robustness study
+"""The hard tier's agents: PPO, SAC and TD3 trained on the rig tier with domain
+randomisation (``baselines/hyperparams/ppo_rig.yml``, ``sac_rig.yml``, ``td3_rig.yml``:
+the ``ppo_rig``, ``sac_rig`` and ``td3_rig`` families), and a robustness study
 that runs a family's training seeds as controllers of their own (``ppo_rig@0`` ...)."""
 
 from __future__ import annotations
@@ -25,15 +26,45 @@ def _section(name: str) -> dict:
     return yaml.safe_load((HYPERPARAMS / name).read_text())["PAM-Track-v0"]
 
 
-def test_the_rig_config_is_the_lab_seeds_config_on_randomised_rig_plants_with_less_budget():
-    rig, lab = _section("ppo_rig.yml"), _section("ppo_integral.yml")
-    assert get_family("ppo_rig").config == "ppo_rig.yml"
+@pytest.mark.parametrize(("family", "lab_file"), [
+    ("ppo_rig", "ppo_integral.yml"), ("sac_rig", "sac_integral.yml"),
+    ("td3_rig", "td3_integral.yml")])
+def test_a_rig_config_is_its_lab_seeds_config_on_randomised_rig_plants(family, lab_file):
+    fam = get_family(family)
+    assert fam.config == f"{family}.yml" and fam.algo == family.split("_")[0]
+    rig, lab = _section(fam.config), _section(lab_file)
     rig_env, lab_env = rig.pop("env_kwargs"), lab.pop("env_kwargs")
-    assert rig.pop("n_timesteps") < lab.pop("n_timesteps")  # the rig steps slower
+    budget, lab_budget = rig.pop("n_timesteps"), lab.pop("n_timesteps")
+    assert budget <= lab_budget  # the same budget, or less where the rig's env dominates
+    if family == "ppo_rig":
+        assert budget < lab_budget  # PPO's cost is the env: the rig steps slower
     assert rig == lab  # every other hyperparameter
     assert {k: rig_env[k] for k in RIG} == RIG and lab_env["fidelity"] == "lab"
     assert {k: v for k, v in rig_env.items() if k not in RIG} == {
         k: v for k, v in lab_env.items() if k != "fidelity"}
+
+
+@pytest.mark.parametrize("family", ["sac_rig", "td3_rig"])
+def test_a_tiny_off_policy_rig_training_learns_on_randomised_rig_plants(family, tmp_path):
+    from stable_baselines3 import SAC, TD3
+
+    from pam_gym.baselines.train import train
+
+    classes = {"sac": SAC, "td3": TD3}
+    fam = get_family(family)
+    doc = yaml.safe_load((HYPERPARAMS / fam.config).read_text())
+    doc["PAM-Track-v0"].update({"n_envs": 2, "learning_starts": 32, "batch_size": 32,
+                                "buffer_size": 1000, "train_freq": 1, "gradient_steps": 1})
+    doc["PAM-Track-v0"]["env_kwargs"]["random_duration_s"] = 1.0
+    cfg = tmp_path / "tiny.yml"
+    cfg.write_text(yaml.safe_dump(doc))
+    train(fam.algo, tmp_path / "run", seed=0, timesteps=96, config=cfg, eval_freq=96,
+          eval_episodes=1, checkpoint_freq=96)
+    card = json.loads((tmp_path / "run" / "model_card.json").read_text())
+    assert card["status"] == "done" and card["algorithm"] == fam.algo.upper()
+    model = classes[fam.algo].load(tmp_path / "run" / "model.zip", device="cpu")
+    assert model._n_updates > 0  # past learning_starts: it took gradient steps
+    assert {k: card["env_kwargs"][k] for k in RIG} == RIG
 
 
 def _tiny_config(folder: Path) -> Path:
