@@ -327,7 +327,7 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
         need not start in this folder) and the values the model was resolved to, so
         every worker loads exactly the checked files.
     """
-    from pam_gym.baselines.config import ALGOS
+    from pam_gym.baselines.families import FAMILY_NAMES
     from pam_gym.extras import MissingExtraError
 
     ctrls = list(getattr(args, "controller", None) or [])
@@ -361,7 +361,7 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
 
     out: dict[str, dict[str, Any]] = {}
     for name in ctrls:
-        if name not in models and name not in ALGOS:
+        if name not in models and name not in FAMILY_NAMES:
             continue
         if (name not in models and shipped_seeds(name)
                 and not (POLICIES_DIR / name / "model.zip").is_file()):
@@ -385,9 +385,9 @@ def model_overrides(args: argparse.Namespace, prog: str = "pam-eval"
         except MissingExtraError as err:
             fail(prog, err)
         except (OSError, ImportError, ValueError, TypeError) as err:
-            if name in models and name not in ALGOS and "model_path" in str(err):
+            if name in models and name not in FAMILY_NAMES and "model_path" in str(err):
                 fail(prog, f"{where}controller {name!r} takes no model ({err}); --model is for "
-                     f"the policy controllers {', '.join(ALGOS)}")
+                     f"the policy controllers {', '.join(FAMILY_NAMES)}")
             fail(prog, f"{where}{err}")
         files = getattr(ctrl, "files", None)
         if name in models and files is not None:
