@@ -113,6 +113,7 @@ nav:
       - "Robustness, rig tier: as shipped": robustness_rig_shipped/report.md
       - "Robustness, rig tier: tuned": robustness_rig/report.md
       - "Robustness, rig tier: the agents": robustness_rig_agents/report.md
+      - "Robustness, rig tier: SAC and TD3 trained on it": robustness_rig_offpolicy/report.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md
