@@ -9,11 +9,11 @@ loads a model, the digest of every file it loads; a changed file is a different 
 =============================  ==========================================================
 controller                     what is hashed
 =============================  ==========================================================
-``ppo``, ``sac``, ``td3``      the files :func:`pam_gym.baselines.files.find_policy_files`
-                               resolves, as the controller loads them: the model zip and
-                               its ``VecNormalize`` statistics (or none), with the rate
-                               the policy acts at; the shipped model when there is no
-                               ``model_path``
+a policy family (``ppo``,       the files :func:`pam_gym.baselines.files.find_policy_files`
+``ppo_rig``, ...; a seed's     resolves, as the controller loads them: the model zip and
+label ``ppo_rig@3``)           its ``VecNormalize`` statistics (or none), with the rate
+                               the policy acts at; without a ``model_path``, the shipped
+                               model the name loads (a seed label: that seed's folder)
 any other with a               the file; a folder: every file under it (names and
 ``model_path`` or              content), since what the controller reads from it is its
 ``vecnormalize`` path          own business
@@ -69,14 +69,16 @@ def model_digests(controllers: Sequence[str],
 
     :raises ValueError: a model file that cannot be found or read (the message names it)
     """
-    from pam_gym.baselines.config import ALGOS
+    from pam_gym.baselines.families import FAMILIES
+    from pam_gym.eval.cases import registered_name
 
     out: dict[str, dict[str, Any]] = {}
     for name in controllers:
         ov = dict(overrides.get(name, {}))
+        family = registered_name(name)
         try:
-            if name in ALGOS:
-                out[name] = _policy_digests(name, ov)
+            if family in FAMILIES:
+                out[name] = _policy_digests(name, family, ov)
             else:
                 paths = {k: ov[k] for k in MODEL_KEYS
                          if isinstance(ov.get(k), (str, os.PathLike))}
@@ -89,13 +91,20 @@ def model_digests(controllers: Sequence[str],
     return out
 
 
-def _policy_digests(algo: str, ov: Mapping[str, Any]) -> dict[str, Any]:
-    from pam_gym.baselines import POLICIES_DIR
-    from pam_gym.baselines.files import find_policy_files
+def _policy_digests(label: str, family: str, ov: Mapping[str, Any]) -> dict[str, Any]:
+    """A policy's digests: from its ``model_path``, else the folder ``label`` loads (a seed
+    label ``family@s``: that shipped seed's; the family itself: its shipped model)."""
+    from pam_gym.baselines.files import (
+        find_policy_files,
+        shipped_model_folder,
+        shipped_seed_folder,
+    )
 
     path = ov.get("model_path")
-    files = find_policy_files(POLICIES_DIR / algo if path is None else path,
-                              ov.get("policy_hz"), ov.get("vecnormalize"))
+    if path is None:
+        path = (shipped_model_folder(family) if label == family
+                else shipped_seed_folder(family, int(label.partition("@")[2])))
+    files = find_policy_files(path, ov.get("policy_hz"), ov.get("vecnormalize"))
     return {"model": sha256_of(files.model),
             "vecnormalize": sha256_of(files.vecnormalize) if files.vecnormalize else None,
             "policy_hz": float(files.policy_hz)}

@@ -175,8 +175,8 @@ class Study(ABC):
     (:func:`pam_gym.eval.model_digests.model_digests`), computed when the study is made."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "models", _digests(self.controllers,
-                                                    self.controller_overrides))
+        object.__setattr__(self, "models", model_digests(self.controllers,
+                                                         self.controller_overrides))
 
     @property
     @abstractmethod
@@ -456,30 +456,6 @@ def _check_grid(g: SweepGrid, text: str) -> None:
         raise ValueError(f"--sweep {text!r}: LO and HI must be finite")
     if not low < high:
         raise ValueError(f"--sweep {text!r}: LO = {low:g} must be below HI = {high:g}")
-
-
-def _digests(labels: Sequence[str], overrides: Mapping[str, Mapping[str, Any]]
-             ) -> dict[str, dict[str, Any]]:
-    """:func:`~pam_gym.eval.model_digests.model_digests` by label: a policy family's
-    controller (``ppo_rig``, or a seed's ``ppo_rig@3``) is hashed as a policy of its
-    algorithm (its model zip, statistics and rate, from its ``model_path`` or else the
-    shipped folder it loads), every other name as that function hashes it."""
-    from pam_gym.baselines.families import FAMILIES
-    from pam_gym.baselines.files import shipped_model_folder
-
-    plain = [c for c in labels if registered_name(c) not in FAMILIES]
-    out = model_digests(plain, {c: overrides.get(c, {}) for c in plain})
-    for label in labels:
-        fam = FAMILIES.get(registered_name(label))
-        if fam is None:
-            continue
-        ov = dict(overrides.get(label, {}))
-        if label != fam.name:
-            ov["model_path"] = str(seed_folder(label))
-        elif "model_path" not in ov:
-            ov["model_path"] = str(shipped_model_folder(fam.name))
-        out[label] = model_digests([fam.algo], {fam.algo: ov})[fam.algo]
-    return {c: out[c] for c in labels if c in out}
 
 
 def expand_seeds(names: Sequence[str], overrides: Mapping[str, Mapping[str, Any]]
