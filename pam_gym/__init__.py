@@ -1,8 +1,8 @@
 """pam-gym: a benchmark for controlling pneumatic artificial muscles.
 
-``import pam_gym`` registers ``PAM-Track-v0`` with Gymnasium (Gymnasium 1.x loads no
-plugins from entry points), so ``gym.make("PAM-Track-v0")`` and
-``gym.make("pam_gym:PAM-Track-v0")`` both work.
+``import pam_gym`` registers ``PAM-Track-v0`` (the linear rig) and ``PAM-Joint-v0`` (the
+antagonistic joint) with Gymnasium (Gymnasium 1.x loads no plugins from entry points), so
+``gym.make("PAM-Track-v0")`` and ``gym.make("pam_gym:PAM-Track-v0")`` both work.
 """
 
 from pam_gym.lab import FIDELITIES, LabConfig
