@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
 
 from pam_gym.eval.aggregate import (
     aggregate_frame,
@@ -78,26 +77,9 @@ def test_the_frame_aggregates_by_family_next_to_a_classical_controller():
 
 
 # --- pam-eval on tiny trained seeds ---------------------------------------------------
-@pytest.fixture(scope="module")
-def tiny_seeds(tmp_path_factory):
-    pytest.importorskip("stable_baselines3")
-    from pam_gym.baselines.config import default_config_path
-    from pam_gym.baselines.ship import copy_run
-    from pam_gym.baselines.train import train_seeds
-
-    folder = tmp_path_factory.mktemp("seeds")
-    doc = yaml.safe_load(default_config_path("ppo").read_text())
-    doc["PAM-Track-v0"].update({"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1})
-    doc["PAM-Track-v0"]["env_kwargs"]["random_duration_s"] = 1.0
-    cfg = folder / "tiny.yml"
-    cfg.write_text(yaml.safe_dump(doc))
-    train_seeds("ppo", folder / "runs", [0, 1], timesteps=256, config=cfg, eval_freq=128,
-                eval_episodes=1, checkpoint_freq=128)
-    root = folder / "policies"
-    for s in (0, 1):
-        dest = copy_run(folder / "runs" / f"seed_{s}", "best", root, seed_folder=True)
-        assert dest == root / "ppo" / f"seed_{s}"
-    return root
+@pytest.fixture()
+def tiny_seeds(tiny_ppo_policies):
+    return tiny_ppo_policies  # tests/conftest.py: seeds 0 and 1 shipped as ppo/seed_<s>
 
 
 def _pam_eval(monkeypatch, root, argv):

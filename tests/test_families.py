@@ -8,7 +8,6 @@ import json
 
 import pandas as pd
 import pytest
-import yaml
 
 from pam_gym import controllers
 from pam_gym.baselines.families import FAMILIES, FAMILY_NAMES, get_family
@@ -71,21 +70,9 @@ def test_a_seed_label_of_an_unknown_family_lists_the_families():
 
 
 # --- a tiny PPO run shipped as ppo_rig ------------------------------------------------
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    pytest.importorskip("stable_baselines3")
-    from pam_gym.baselines.config import default_config_path
-    from pam_gym.baselines.train import train_seeds
-
-    folder = tmp_path_factory.mktemp("families")
-    doc = yaml.safe_load(default_config_path("ppo").read_text())
-    doc["PAM-Track-v0"].update({"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1})
-    doc["PAM-Track-v0"]["env_kwargs"]["random_duration_s"] = 1.0
-    cfg = folder / "tiny.yml"
-    cfg.write_text(yaml.safe_dump(doc))
-    train_seeds("ppo", folder / "runs", [0, 1], timesteps=256, config=cfg, eval_freq=128,
-                eval_episodes=1, checkpoint_freq=128)
-    return folder / "runs"
+@pytest.fixture()
+def tiny_run(tiny_ppo_runs):
+    return tiny_ppo_runs  # tests/conftest.py: two tiny PPO runs, seeds 0 and 1
 
 
 def test_ship_copy_family_puts_a_seed_in_the_family_folder_and_the_card(tiny_run, tmp_path):

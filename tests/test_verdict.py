@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-import yaml
 
 from pam_gym import controllers
 from pam_gym.eval import verdict
@@ -107,25 +106,9 @@ def test_failed_runs_of_an_agent_are_counted_beside_its_interval() -> None:
 
 
 # --- on tiny trained seeds --------------------------------------------------------------
-@pytest.fixture(scope="module")
-def tiny_policies(tmp_path_factory):
-    pytest.importorskip("stable_baselines3")
-    from pam_gym.baselines.config import default_config_path
-    from pam_gym.baselines.ship import copy_run
-    from pam_gym.baselines.train import train_seeds
-
-    folder = tmp_path_factory.mktemp("verdict_seeds")
-    doc = yaml.safe_load(default_config_path("ppo").read_text())
-    doc["PAM-Track-v0"].update({"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1})
-    doc["PAM-Track-v0"]["env_kwargs"]["random_duration_s"] = 1.0
-    cfg = folder / "tiny.yml"
-    cfg.write_text(yaml.safe_dump(doc))
-    train_seeds("ppo", folder / "runs", [0, 1], timesteps=256, config=cfg, eval_freq=0,
-                eval_episodes=1, checkpoint_freq=1000)
-    root = folder / "policies"
-    for s in (0, 1):
-        copy_run(folder / "runs" / f"seed_{s}", "best", root, seed_folder=True)
-    return root
+@pytest.fixture()
+def tiny_policies(tiny_ppo_policies):
+    return tiny_ppo_policies  # tests/conftest.py: seeds 0 and 1 shipped as ppo/seed_<s>
 
 
 def test_the_verdict_scores_every_shipped_seed_of_an_agent_family(
