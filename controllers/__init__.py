@@ -18,6 +18,9 @@ name                       controller
 ``pismc_joint``,           PISMC and PID on PAM-Joint-v0: the angle carried to the cable
 ``pid_joint``              (r theta), the command through the differential drive
                            (:mod:`pam_gym.controllers.joint_position`), imported lazily
+``smc_joint``              the traditional SMC on PAM-Joint-v0, from the joint's own
+                           third-order model, through the same drive
+                           (:mod:`pam_gym.controllers.joint_smc`), imported lazily
 ``ppo``, ``sac``, ``td3``  the RL baselines (:mod:`pam_gym.baselines.policy`), imported lazily
 ``ppo_rig``, ``pismc+ppo``  and every other policy family of
                            :data:`pam_gym.baselines.families.FAMILIES` (PPO on the rig
@@ -77,6 +80,7 @@ register("pid")(PID)
 # The laws on the joint (PAM-Joint-v0's spaces): own names, as pam-eval's rig runs refuse them.
 register_lazy("pismc_joint", "pam_gym.controllers.joint_position:pismc_joint")
 register_lazy("pid_joint", "pam_gym.controllers.joint_position:pid_joint")
+register_lazy("smc_joint", "pam_gym.controllers.joint_smc:smc_joint")
 # The RL baselines, one per row of the family table: imported (with torch) only when made.
 def _register_families() -> None:
     from pam_gym.baselines.families import FAMILIES

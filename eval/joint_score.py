@@ -16,9 +16,12 @@ replaying every controller in turn, the best round of each. The linear rig's
 ``pismc``, ``pid`` and ``smc`` are timed in the same process on the synthetic 1 kHz
 observations of :mod:`pam_gym.controllers.speed`, as the reference for the paper's
 claim that PISMC is "computationally less expensive than traditional SMC"; the ratio
-column divides by ``smc``'s figure.
+column divides by ``smc``'s figure. On the joint the claim's own pair is ``pismc_joint``
+against ``smc_joint`` (the traditional SMC on the joint's third-order model,
+:mod:`pam_gym.controllers.joint_smc`); the last column divides by ``smc_joint``'s figure
+when it was timed.
 
-Options: ``--controller NAME ...`` (default ``pismc_joint pid_joint``; any controller
+Options: ``--controller NAME ...`` (default ``pismc_joint pid_joint smc_joint``; any controller
 that takes PAM-Joint-v0's spaces), ``--seed`` (0), ``--timing-steps`` (3000),
 ``--repeats`` (5), ``--no-timing``. Bad values exit 2 with the reason.
 """
@@ -43,7 +46,7 @@ from pam_gym.registration import JOINT_ENV_ID
 
 __all__ = ["JointScore", "main", "run_joint", "score_joint", "time_act"]
 
-DEFAULT_CONTROLLERS = ("pismc_joint", "pid_joint")
+DEFAULT_CONTROLLERS = ("pismc_joint", "pid_joint", "smc_joint")
 #: the linear rig's controllers timed beside the joint's (the reference is ``smc``)
 RIG_REFERENCE = ("pismc", "pid", "smc")
 
@@ -200,11 +203,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs[name] = (controllers.make(name), seen[name][:n], joint_spaces)
     times = time_act(runs, args.repeats)
     ref = times["smc (rig)"]
+    joint_ref = times.get("smc_joint", math.nan)
     print(f"\ncompute time per step, act on one rig, best of {args.repeats} x {n} calls "
           "(plant excluded)")
-    print(f"{'controller':18s} {'us/step':>9s} {'/ smc (rig)':>12s}")
+    print(f"{'controller':18s} {'us/step':>9s} {'/ smc (rig)':>12s} {'/ smc_joint':>12s}")
     for label, sec in times.items():
-        print(f"{label:18s} {sec * 1e6:9.2f} {sec / ref:12.3f}")
+        print(f"{label:18s} {sec * 1e6:9.2f} {sec / ref:12.3f} {_fmt(sec / joint_ref):>12s}")
     return 0
 
 

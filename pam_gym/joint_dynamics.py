@@ -123,23 +123,27 @@ def joint_torque(theta: float, omega: float, p1: float, p2: float, p: np.ndarray
 
 @njit(cache=True, inline="always")
 def joint_derivative(theta: float, omega: float, p1: float, p2: float, u1: float, u2: float,
-                     p: np.ndarray, q: np.ndarray):
+                     p: np.ndarray, q: np.ndarray, bias_torque: float = 0.0):
     """Right-hand side of the joint: (dtheta/dt rad/s, domega/dt rad/s^2, dP1/dt Pa/s,
     dP2/dt Pa/s).
 
-    J omega' = r (F1 - F2) - b_j omega - m g l sin(theta); each pressure by eqs 6-15
+    J omega' = r (F1 - F2) - b_j omega - m g l sin(theta) + d; each pressure by eqs 6-15
     (:func:`pam_gym.chamber.pressure_rate`) on its muscle's contraction, rate and valve.
 
     :param theta: joint angle, rad. :param omega: joint rate, rad/s.
     :param p1, p2: absolute chamber pressures, Pa. :param u1, u2: valve openings, V.
     :param p: packed muscle parameters. :param q: packed joint parameters.
+    :param bias_torque: a constant torque d added to the joint's equation, N m: 0 for the
+        plant (the env never passes it); the joint SMC's observer passes its estimate of
+        the torque the nominal model misses (:mod:`pam_gym.controllers.joint_smc`).
     """
     r = q[R_PULLEY]
     x1, x2 = contractions(theta, q)
     v1 = r * omega
     v2 = -r * omega
     torque = r * (tension(x1, v1, p1, p) - tension(x2, v2, p2, p))
-    domega = (torque - q[JOINT_DAMPING] * omega - gravity_torque(theta, q)) / q[INERTIA]
+    domega = (torque - q[JOINT_DAMPING] * omega - gravity_torque(theta, q)
+              + bias_torque) / q[INERTIA]
     return (omega, domega, pressure_rate(x1, v1, p1, u1, p),
             pressure_rate(x2, v2, p2, u2, p))
 
@@ -175,16 +179,16 @@ def joint_rhs(y: np.ndarray, u1_cmd: float, u2_cmd: float, p: np.ndarray, q: np.
 
 
 @njit(cache=True, inline="always")
-def _rk4_substep(th, om, pa, pb, u1a, u1m, u1b, u2a, u2m, u2b, h, p, q):
-    k1t, k1o, k1a, k1b = joint_derivative(th, om, pa, pb, u1a, u2a, p, q)
+def _rk4_substep(th, om, pa, pb, u1a, u1m, u1b, u2a, u2m, u2b, h, p, q, d):
+    k1t, k1o, k1a, k1b = joint_derivative(th, om, pa, pb, u1a, u2a, p, q, d)
     k2t, k2o, k2a, k2b = joint_derivative(th + 0.5 * h * k1t, om + 0.5 * h * k1o,
                                           pa + 0.5 * h * k1a, pb + 0.5 * h * k1b,
-                                          u1m, u2m, p, q)
+                                          u1m, u2m, p, q, d)
     k3t, k3o, k3a, k3b = joint_derivative(th + 0.5 * h * k2t, om + 0.5 * h * k2o,
                                           pa + 0.5 * h * k2a, pb + 0.5 * h * k2b,
-                                          u1m, u2m, p, q)
+                                          u1m, u2m, p, q, d)
     k4t, k4o, k4a, k4b = joint_derivative(th + h * k3t, om + h * k3o, pa + h * k3a,
-                                          pb + h * k3b, u1b, u2b, p, q)
+                                          pb + h * k3b, u1b, u2b, p, q, d)
     th = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
     om = om + h / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
     pa = pa + h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
@@ -195,7 +199,8 @@ def _rk4_substep(th, om, pa, pb, u1a, u1m, u1b, u2a, u2m, u2b, h, p, q):
 
 @njit(cache=True)
 def advance_joint(state: np.ndarray, u1_cmd: float, u2_cmd: float, h: float, n_sub: int,
-                  spool_half: float, p: np.ndarray, q: np.ndarray) -> bool:
+                  spool_half: float, p: np.ndarray, q: np.ndarray,
+                  bias_torque: float = 0.0) -> bool:
     """Advance the joint one control period in place: ``n_sub`` RK4 sub-steps of ``h`` s.
 
     The scheme of :func:`pam_gym.dynamics.advance`, on both muscles at once.
@@ -207,6 +212,9 @@ def advance_joint(state: np.ndarray, u1_cmd: float, u2_cmd: float, h: float, n_s
     :param spool_half: exp(-h / (2 tau)) of the spools' lag (both valves alike); 0 for
         no lag.
     :param p: packed muscle parameters. :param q: packed joint parameters.
+    :param bias_torque: constant torque added to the joint's equation, N m (0 for the
+        plant; an observer passes its estimated torque bias, as the linear rig's
+        :func:`pam_gym.dynamics.advance` takes ``accel_bias``).
     :return: True when every state value is finite.
     """
     th, om, pa, pb = state[THETA], state[OMEGA], state[P1], state[P2]
@@ -220,7 +228,8 @@ def advance_joint(state: np.ndarray, u1_cmd: float, u2_cmd: float, h: float, n_s
         b1 = u1_cmd + (s1 - u1_cmd) * full
         m2 = u2_cmd + (s2 - u2_cmd) * spool_half
         b2 = u2_cmd + (s2 - u2_cmd) * full
-        th, om, pa, pb = _rk4_substep(th, om, pa, pb, s1, m1, b1, s2, m2, b2, h, p, q)
+        th, om, pa, pb = _rk4_substep(th, om, pa, pb, s1, m1, b1, s2, m2, b2, h, p, q,
+                                      bias_torque)
         s1 = b1
         s2 = b2
     state[THETA], state[OMEGA], state[P1], state[P2] = th, om, pa, pb

@@ -1,5 +1,6 @@
 """The classical controllers on PAM-Joint-v0: the differential drive, pismc_joint, pid_joint
-(controllers/joint_drive.py, controllers/joint_position.py) and the scoring command."""
+(controllers/joint_drive.py, controllers/joint_position.py), smc_joint's batches
+(controllers/joint_smc.py; its own tests: tests/test_joint_smc.py) and the scoring command."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from pam_gym.joint_observation import (
 from pam_gym.observation import OBS_BOUNDS, OBS_INDEX, OBS_SCALES, OBS_SIZE
 from pam_gym.references import hold
 
-JOINT_NAMES = ("pismc_joint", "pid_joint")
+JOINT_NAMES = ("pismc_joint", "pid_joint", "smc_joint")
 P_ATM = 101325.0
 U_MAX = 2.5
 
