@@ -1,7 +1,9 @@
 """Hyperparameter files in rl-zoo3's format: read, check, and turn into SB3 arguments.
 
 One YAML file per algorithm (``baselines/hyperparams/{ppo,sac,td3}.yml``) with the env
-id as top key, exactly as rl-zoo3 reads them, so the same file trains with
+id as top key (``PAM-Track-v0``, or ``PAM-Joint-v0`` for the antagonistic joint:
+``ppo_joint.yml``, ``sac_joint.yml``; :mod:`pam_gym.baselines.train_envs`), exactly as
+rl-zoo3 reads them, so the same file trains with
 ``python -m rl_zoo3.train --algo sac --env PAM-Track-v0 --gym-packages pam_gym
 --conf-file baselines/hyperparams/sac.yml``. The keys rl-zoo3 handles itself are taken
 out here the same way:
@@ -11,7 +13,8 @@ key                   meaning
 ====================  ===================================================================
 ``n_timesteps``       default training budget (``pam-train --timesteps`` overrides it)
 ``n_envs``            number of training envs (``pam-train --n-envs`` overrides it)
-``env_kwargs``        keyword arguments of ``gym.make("PAM-Track-v0", ...)``
+``env_kwargs``        keyword arguments of ``gym.make(<env id>, ...)`` (the joint refuses
+                      PAM-Track-v0's ``error_integral`` and ``fidelity: rig``)
 ``normalize``         ``true``, ``false``, or a string/dict of ``VecNormalize`` kwargs
                       (``"{'norm_obs': True, 'norm_reward': False}"``)
 ``policy_kwargs``     a dict, or an expression string as rl-zoo3 writes them
@@ -29,6 +32,7 @@ key                   meaning
                       are then the loop-rate env's (1 kHz, without ``error_integral``),
                       and pam-train trains on
                       :class:`pam_gym.baselines.vec_env.ResidualVecEnv`
+                      (PAM-Track-v0 only)
 ====================  ===================================================================
 
 Everything else goes to the SB3 algorithm's constructor unchanged.
@@ -44,16 +48,24 @@ from typing import Any
 import numpy as np
 import yaml
 
-from pam_gym.registration import ENV_ID
+from pam_gym.baselines.train_envs import (
+    TRAIN_ENV_IDS,
+    check_env_id,
+    check_env_kwargs,
+    env_default,
+)
+from pam_gym.registration import ENV_ID, JOINT_ENV_ID
 
 __all__ = [
     "ALGOS",
     "ENV_ID",
+    "JOINT_ENV_ID",
     "HYPERPARAMS_DIR",
     "NATIVE_WRAPPER",
     "RESIDUAL_WRAPPER",
     "ConfigError",
     "TrainConfig",
+    "config_env_id",
     "default_config_path",
     "load_config",
     "parse_config",
@@ -105,6 +117,8 @@ class TrainConfig:
     :param residual: the residual's settings
         (:class:`pam_gym.baselines.residual.ResidualSpec`) when the file names
         :data:`RESIDUAL_WRAPPER` as ``env_wrapper``, else None.
+    :param env_id: the env it trains on, the file's top-level key (``PAM-Track-v0`` or
+        ``PAM-Joint-v0``).
     """
 
     algo: str
@@ -120,6 +134,7 @@ class TrainConfig:
     noise: tuple[str, float] | None = None
     native_wrapper: bool = False
     residual: Any = None
+    env_id: str = ENV_ID
 
     @property
     def policy_hz(self) -> float:
@@ -127,7 +142,7 @@ class TrainConfig:
         ``env_kwargs``."""
         if self.residual is not None:
             return self.residual.policy_hz
-        return policy_hz_of(self.env_kwargs)
+        return policy_hz_of(self.env_kwargs, self.env_id)
 
     @property
     def error_integral(self) -> bool:
@@ -139,13 +154,23 @@ class TrainConfig:
     @property
     def family(self) -> str:
         """The policy family the config trains (:mod:`pam_gym.baselines.families`): the
-        residual family of its algorithm, else the algorithm.
+        residual family of its algorithm, else on PAM-Joint-v0 the joint family of its
+        algorithm (``ppo_joint``, ``sac_joint``), else the algorithm.
 
-        :raises ConfigError: a residual of an algorithm no family has.
+        :raises ConfigError: a residual, or a joint agent, of an algorithm no family has.
         """
+        from pam_gym.baselines.families import FAMILIES
+
+        if self.env_id != ENV_ID:
+            for fam in FAMILIES.values():
+                if fam.env_id == self.env_id and fam.algo == self.algo:
+                    return fam.name
+            raise ConfigError(f"{self.path}: no policy family is {self.algo.upper()} on "
+                              f"{self.env_id}; train it with --algo "
+                              + ", ".join(f.algo for f in FAMILIES.values()
+                                          if f.env_id == self.env_id))
         if self.residual is None:
             return self.algo
-        from pam_gym.baselines.families import FAMILIES
 
         for fam in FAMILIES.values():
             if fam.algo == self.algo and fam.residual_on == self.residual.base:
@@ -155,16 +180,12 @@ class TrainConfig:
                           + ", ".join(f.algo for f in FAMILIES.values() if f.is_residual))
 
 
-def policy_hz_of(env_kwargs: dict[str, Any]) -> float:
-    """The rate, Hz, of an env made with ``gym.make("PAM-Track-v0", **env_kwargs)``: its
+def policy_hz_of(env_kwargs: dict[str, Any], env_id: str = ENV_ID) -> float:
+    """The rate, Hz, of an env made with ``gym.make(env_id, **env_kwargs)``: its
     ``control_hz``, else the env's own default (read from its signature, not copied)."""
     if "control_hz" in env_kwargs:
         return float(env_kwargs["control_hz"])
-    import inspect
-
-    from pam_gym.env import PAMTrackEnv
-
-    return float(inspect.signature(PAMTrackEnv).parameters["control_hz"].default)
+    return float(env_default(env_id, "control_hz"))
 
 
 def residual_of_wrapper(wrapper: Any, where: str) -> Any:
@@ -208,8 +229,24 @@ def default_config_path(algo: str) -> Path:
     return HYPERPARAMS_DIR / f"{algo}.yml"
 
 
+def config_env_id(doc: Any, where: str) -> str:
+    """The env id of an rl-zoo3 document: its one top-level key of
+    :data:`pam_gym.baselines.train_envs.TRAIN_ENV_IDS` holding a mapping.
+
+    :raises ConfigError: none of them, or several.
+    """
+    keys = [k for k in TRAIN_ENV_IDS if isinstance(doc, dict) and isinstance(doc.get(k), dict)]
+    if len(keys) != 1:
+        found = "both" if keys else "none"
+        raise ConfigError(f"{where}: needs one top-level key, {ENV_ID!r} or "
+                          f"{JOINT_ENV_ID!r}, holding the hyperparameters (rl-zoo3 format); "
+                          f"it has {found}")
+    return keys[0]
+
+
 def load_config(algo: str, path: str | Path | None = None) -> TrainConfig:
-    """Read the ``PAM-Track-v0`` section of an rl-zoo3 YAML file.
+    """Read the env section of an rl-zoo3 YAML file: its top-level key ``PAM-Track-v0``
+    or ``PAM-Joint-v0`` (:func:`config_env_id`), which the config then trains on.
 
     :param algo: ``ppo``, ``sac`` or ``td3``.
     :param path: the YAML file (default :func:`default_config_path`).
@@ -224,10 +261,8 @@ def load_config(algo: str, path: str | Path | None = None) -> TrainConfig:
         doc = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML ({' '.join(str(err).split())})") from None
-    if not isinstance(doc, dict) or ENV_ID not in doc or not isinstance(doc[ENV_ID], dict):
-        raise ConfigError(f"{path}: needs a top-level key {ENV_ID!r} holding the "
-                          "hyperparameters (rl-zoo3 format)")
-    return parse_config(algo, doc[ENV_ID], str(path))
+    env_id = config_env_id(doc, str(path))
+    return parse_config(algo, doc[env_id], str(path), env_id)
 
 
 def _eval_expr(text: str, where: str) -> Any:
@@ -240,11 +275,18 @@ def _eval_expr(text: str, where: str) -> Any:
         raise ConfigError(f"{where}: cannot read {text!r}: {err}") from None
 
 
-def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> TrainConfig:
+def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>",
+                 env_id: str = ENV_ID) -> TrainConfig:
     """Split one env section into a :class:`TrainConfig` (see the module table).
 
-    :raises ConfigError: an unsupported key or a bad value.
+    :param env_id: the env the section is for (the file's top-level key).
+    :raises ConfigError: an unsupported key or a bad value, or for ``PAM-Joint-v0`` a
+        PAM-Track-v0-only option (:func:`pam_gym.baselines.train_envs.check_env_kwargs`).
     """
+    try:
+        check_env_id(env_id)
+    except ValueError as err:
+        raise ConfigError(f"{path}: {err}") from None
     hp = copy.deepcopy(section)
     bad = sorted(set(hp) & _UNSUPPORTED)
     if bad:
@@ -264,6 +306,10 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
                           "agents train on the 'random' reference family only (the five "
                           "paper experiments are for evaluation)")
     env_kwargs["reference"] = "random"
+    try:
+        check_env_kwargs(env_id, env_kwargs, path, hp.get("env_wrapper"))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     norm = hp.get("normalize", False)
     if isinstance(norm, str):
         norm = _eval_expr(norm, f"{path}: normalize")
@@ -327,7 +373,7 @@ def parse_config(algo: str, section: dict[str, Any], path: str = "<dict>") -> Tr
                        n_envs=n_envs, env_kwargs=env_kwargs, normalize=normalize,
                        policy=str(hp.get("policy", "MlpPolicy")), policy_kwargs=policy_kwargs,
                        algo_kwargs=algo_kwargs, noise=noise,
-                       native_wrapper=wrapper is not None, residual=residual)
+                       native_wrapper=wrapper is not None, residual=residual, env_id=env_id)
 
 
 def linear_schedule(x0: float):  # noqa: ANN201 - SB3 takes any callable

@@ -36,11 +36,28 @@ def _label(folder: Path) -> str:
     return folder.name
 
 
+def _env_id(folder: Path) -> str:
+    """The env a run trained on: its model card's ``env_id`` (PAM-Track-v0 if none)."""
+    card = folder / "model_card.json"
+    if card.is_file():
+        return str(json.loads(card.read_text()).get("env_id") or "PAM-Track-v0")
+    return "PAM-Track-v0"
+
+
 def plot_curves(folders: Sequence[str | Path], out: str | Path = DEFAULT_OUT) -> Path:
     """Plot return and mean |error| vs env steps for each folder; returns the PNG path.
+    Runs of PAM-Joint-v0 (their cards' ``env_id``) plot the error in mm of cable at the
+    pulley (``r |theta - theta_D|``), as their ``evaluations.csv`` holds it.
 
     :raises FileNotFoundError: a folder without ``evaluations.csv``.
+    :raises ValueError: runs of both envs in one figure.
     """
+    envs = {_env_id(Path(f)) for f in folders}
+    if len(envs) > 1:
+        raise ValueError(f"the runs are of {' and '.join(sorted(envs))}; plot each env's "
+                         "runs in their own figure (--out)")
+    env_id = envs.pop() if envs else "PAM-Track-v0"
+    joint = env_id == "PAM-Joint-v0"
     import matplotlib
 
     matplotlib.use("Agg")
@@ -69,12 +86,12 @@ def plot_curves(folders: Sequence[str | Path], out: str | Path = DEFAULT_OUT) ->
     ax_e.set_xscale("log")
     ax_e.set_yscale("log")
     ax_e.set_xlabel("env steps (100 Hz)")
-    ax_e.set_ylabel("mean |x - x_D|, mm")
+    ax_e.set_ylabel("mean r |theta - theta_D|, mm of cable" if joint else "mean |x - x_D|, mm")
     ax_e.set_title("held-out mean tracking error")
     for ax in (ax_r, ax_e):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("PAM-Track-v0, random references, lab fidelity: 5 held-out references "
+    fig.suptitle(f"{env_id}, random references, lab fidelity: 5 held-out references "
                  "(env seeds 10000-10004), deterministic policy; star = best held-out "
                  "return (best_model.zip)", fontsize=9)
     fig.tight_layout()

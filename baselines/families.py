@@ -20,7 +20,16 @@ family          algorithm  hyperparameter file       what it is
                                                      (:mod:`pam_gym.baselines.residual`)
 ``sac_rig``     SAC        ``sac_rig.yml``           SAC trained on the rig tier
 ``td3_rig``     TD3        ``td3_rig.yml``           TD3 trained on the rig tier
+``ppo_joint``   PPO        ``ppo_joint.yml``         PPO on PAM-Joint-v0: both valves directly
+                                                     (observation (11,), action (2,))
+``sac_joint``   SAC        ``sac_joint.yml``         SAC on PAM-Joint-v0: both valves directly
 ==============  =========  ========================  ==========================================
+
+Each family records the env its agents act on (:attr:`PolicyFamily.env_id`): the rig's
+``PAM-Track-v0`` for all but the ``*_joint`` ones, ``PAM-Joint-v0`` for those. A
+controller of one env is refused on the other's spaces with the name to use instead,
+and a model trained on one env is refused by a family of the other
+(:mod:`pam_gym.baselines.policy`).
 
 ``pam-train --algo`` takes the SB3 algorithm (:data:`pam_gym.baselines.config.ALGOS`);
 the family is chosen by the hyperparameter file (the residual one records itself in the
@@ -39,10 +48,13 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from pam_gym.registration import ENV_ID, JOINT_ENV_ID
+
 __all__ = [
     "FAMILIES",
     "FAMILY_NAMES",
     "PolicyFamily",
+    "families_of_env",
     "get_family",
     "is_family",
 ]
@@ -60,6 +72,8 @@ class PolicyFamily:
     :param residual_on: the registered classical controller whose command the policy
         corrects (``"pismc"``), or None for a policy that commands the valve itself.
     :param description: one line for listings.
+    :param env_id: the env its agents act on (and train on): ``PAM-Track-v0`` or
+        ``PAM-Joint-v0``.
     """
 
     name: str
@@ -67,6 +81,12 @@ class PolicyFamily:
     config: str
     residual_on: str | None = None
     description: str = ""
+    env_id: str = ENV_ID
+
+    @property
+    def is_joint(self) -> bool:
+        """Whether its agents act on ``PAM-Joint-v0`` (both valves, observation (11,))."""
+        return self.env_id == JOINT_ENV_ID
 
     @property
     def is_residual(self) -> bool:
@@ -118,6 +138,10 @@ FAMILIES: dict[str, PolicyFamily] = {f.name: f for f in (
                  description="residual RL: PPO's bounded correction to PISMC's command"),
     PolicyFamily("sac_rig", "sac", "sac_rig.yml", description="SAC trained on the rig tier"),
     PolicyFamily("td3_rig", "td3", "td3_rig.yml", description="TD3 trained on the rig tier"),
+    PolicyFamily("ppo_joint", "ppo", "ppo_joint.yml", env_id=JOINT_ENV_ID,
+                 description="PPO on PAM-Joint-v0, acting on both valves"),
+    PolicyFamily("sac_joint", "sac", "sac_joint.yml", env_id=JOINT_ENV_ID,
+                 description="SAC on PAM-Joint-v0, acting on both valves"),
 )}
 #: The family names, in table order.
 FAMILY_NAMES: tuple[str, ...] = tuple(FAMILIES)
@@ -138,3 +162,8 @@ def get_family(name: str) -> PolicyFamily:
     except (KeyError, TypeError):
         raise ValueError(f"{name!r} is not a policy family; the trained agents are "
                          f"{', '.join(FAMILY_NAMES)}") from None
+
+
+def families_of_env(env_id: str) -> tuple[str, ...]:
+    """The names of the families whose agents act on ``env_id``, in table order."""
+    return tuple(f.name for f in FAMILIES.values() if f.env_id == env_id)

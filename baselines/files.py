@@ -116,13 +116,17 @@ class PolicyFiles:
         :mod:`pam_gym.baselines.policy`).
     :param residual: a residual policy's settings (the card's ``residual``, as a dict),
         or None.
+    :param env_id: the env it was trained on (the card's ``env_id``, the config's
+        top-level key, rl-zoo3's ``env``), or None if nothing beside the zip says.
     """
 
     def __init__(self, model: Path, vecnormalize: Path | None, algo: str | None,
                  policy_hz: float, layout: str = "zip",
                  card: dict[str, Any] | None = None,
                  error_integral: bool | None = None,
-                 residual: dict[str, Any] | None = None) -> None:
+                 residual: dict[str, Any] | None = None,
+                 env_id: str | None = None) -> None:
+        self.env_id = env_id
         self.error_integral = error_integral
         self.residual = residual
         self.model = model
@@ -341,8 +345,10 @@ class _Evidence:
                  norm_obs: bool | None, stats: Path | None, algo: str | None = None,
                  card: dict[str, Any] | None = None,
                  env_kwargs: dict[str, Any] | None = None,
-                 residual: dict[str, Any] | None = None) -> None:
+                 residual: dict[str, Any] | None = None,
+                 env_id: str | None = None) -> None:
         self.layout, self.source = layout, source
+        self.env_id = None if env_id is None else str(env_id)
         self.residual = residual
         if residual is not None:
             if not isinstance(residual, dict):
@@ -384,23 +390,27 @@ def _pam_train_evidence(zip_path: Path) -> _Evidence | None:
             norm = _norm_obs(card.get("normalize"), str(card_path))
             return _Evidence("pam-train", str(card_path), None if hz is None else float(hz),
                              norm, stats, str(card.get("algorithm", "")).lower() or None, card,
-                             card.get("env_kwargs") or {}, card.get("residual"))
+                             card.get("env_kwargs") or {}, card.get("residual"),
+                             card.get("env_id"))
     for folder in folders:
         cfg_path = folder / CONFIG
         if cfg_path.is_file():  # a pam-train run still training: its copy of the config
-            from pam_gym.baselines.config import ConfigError, parse_config
+            from pam_gym.baselines.config import ConfigError, config_env_id, parse_config
 
             doc = _read_yaml(cfg_path)
-            if not isinstance(doc.get(ENV_ID), dict):
+            try:
+                env_id = config_env_id(doc, str(cfg_path))
+            except ConfigError:
                 continue
             try:
-                cfg = parse_config("ppo", doc[ENV_ID], str(cfg_path))
+                cfg = parse_config("ppo", doc[env_id], str(cfg_path), env_id)
             except ConfigError as err:
                 raise ValueError(str(err)) from None
             return _Evidence("pam-train", str(cfg_path), cfg.policy_hz,
                              cfg.normalize is not None and cfg.normalize.get("norm_obs", True),
                              stats, env_kwargs=cfg.env_kwargs,
-                             residual=None if cfg.residual is None else cfg.residual.as_dict())
+                             residual=None if cfg.residual is None else cfg.residual.as_dict(),
+                             env_id=env_id)
     return None
 
 
@@ -435,8 +445,12 @@ def _zoo_evidence(zip_path: Path) -> _Evidence | None:
         except ConfigError as err:
             raise ValueError(str(err)) from None
         residual = spec.as_dict()
-    return _Evidence("rl-zoo3", source, policy_hz_of(env_kwargs), norm, stats, algo,
-                     env_kwargs=env_kwargs, residual=residual)
+    from pam_gym.baselines.train_envs import TRAIN_ENV_IDS
+
+    env_id = str(args.get("env") or "").rpartition(":")[2]  # rl-zoo3 may say pam_gym:<id>
+    env_id = env_id if env_id in TRAIN_ENV_IDS else None
+    return _Evidence("rl-zoo3", source, policy_hz_of(env_kwargs, env_id or ENV_ID), norm,
+                     stats, algo, env_kwargs=env_kwargs, residual=residual, env_id=env_id)
 
 
 def _model_zip(path: Path) -> Path:
@@ -552,4 +566,4 @@ def find_policy_files(model_path: str | Path, policy_hz: float | None = None,
         if not stats.is_file():
             raise FileNotFoundError(f"vecnormalize {str(stats)!r} does not exist")
     return PolicyFiles(zip_path, stats, algo, hz, ev.layout, ev.card, ev.error_integral,
-                       ev.residual)
+                       ev.residual, ev.env_id)

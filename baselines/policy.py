@@ -29,8 +29,20 @@ error_integral  only for an agent trained with ``error_integral=True``: the cont
 ==============  =========================================================================
 
 so the policy sees its training distribution (:class:`PolicyObservation` rebuilds it,
-per rig; the residual policy reuses it). At ideal fidelity the rebuilt observations
-equal those of a ``policy_hz`` env to float32 precision (``tests/test_baselines.py``).
+per rig; the residual policy reuses it).
+
+A family of ``PAM-Joint-v0`` (``ppo_joint``, ``sac_joint``;
+:attr:`pam_gym.baselines.families.PolicyFamily.env_id`) acts on the joint's shapes:
+observations (11,) (:mod:`pam_gym.joint_observation`), actions (2,), both valves. Its
+decimation is the same, and its rebuilt fields are the joint's: ``omega_meas`` from the
+measured angle's difference over the policy period, scaled and clipped (0 at the first
+decision), and ``u1_prev``, ``u2_prev`` the policy's own previous actions; the others
+are the current observation's. A rig family is refused on the joint's spaces and a
+joint family on the rig's (the message names the family to use), and a model whose
+files say it was trained on the other env is refused when the controller is built.
+
+At ideal fidelity the rebuilt observations equal those of a ``policy_hz`` env to
+float32 precision (``tests/test_baselines.py``).
 The controller reads nothing but the observations passed to :meth:`act` or
 :meth:`act_batch`.
 
@@ -74,6 +86,15 @@ from pam_gym.controllers.base import (
 )
 from pam_gym.controllers.filters import check_batch_size
 from pam_gym.extras import require_extra
+from pam_gym.joint_observation import (
+    JOINT_OBS_BOUNDS,
+    JOINT_OBS_SCALES,
+    JOINT_OBS_SIZE,
+    OBS_OMEGA_MEAS,
+    OBS_THETA_MEAS,
+    OBS_U1_PREV,
+    OBS_U2_PREV,
+)
 from pam_gym.observation import (
     ERROR_INTEGRAL_LIMIT,
     ERROR_INTEGRAL_SCALE,
@@ -89,6 +110,9 @@ from pam_gym.observation import (
 )
 
 __all__ = [
+    "JOINT_LAYOUT",
+    "RIG_LAYOUT",
+    "ObservationLayout",
     "PolicyController",
     "make_policy",
     "make_ppo",
@@ -137,14 +161,27 @@ class PolicyController:
         self.name = fam.name
         #: the row of :data:`pam_gym.baselines.families.FAMILIES`
         self.family: PolicyFamily = fam
+        #: where the observation's fields are (the rig's or the joint's)
+        self.layout: ObservationLayout = JOINT_LAYOUT if fam.is_joint else RIG_LAYOUT
         algo = self.algo = fam.algo
         self.files = find_policy_files(shipped_model_folder(fam.name) if model_path is None
                                        else model_path, policy_hz, vecnormalize)
         if self.files.algo is not None and self.files.algo != algo:
+            env_id = self.files.env_id or fam.env_id
+            use = next((f.name for f in FAMILIES.values() if f.algo == self.files.algo
+                        and f.env_id == env_id and not f.is_residual), self.files.algo)
             raise ValueError(f"{str(self.files.model)!r} holds a {self.files.algo.upper()} "
                              f"model, not {algo.upper()}; use controllers.make("
-                             f"{self.files.algo!r}, model_path=...) (pam-eval --controller "
-                             f"{self.files.algo})")
+                             f"{use!r}, model_path=...) (pam-eval --controller {use})")
+        trained_on = self.files.env_id
+        if trained_on is not None and trained_on != fam.env_id:
+            fits = [f.name for f in FAMILIES.values()
+                    if f.env_id == trained_on and f.algo == algo and not f.is_residual]
+            raise ValueError(f"{str(self.files.model)!r} was trained on {trained_on} "
+                             f"({self.files.layout} files), but {fam.name!r} is a "
+                             f"{fam.env_id} family; load it with controllers.make("
+                             f"{(fits or ['<a ' + trained_on + ' family>'])[0]!r}, "
+                             "model_path=...)")
         self.policy_hz = self.files.policy_hz
         self.deterministic = bool(deterministic)
         sizes = self.observation_sizes()
@@ -172,13 +209,22 @@ class PolicyController:
         self.policy_obs = np.zeros((0, self._obs_size), np.float32)
         self.decisions = 0
         self._k = 0
-        self._rebuild = PolicyObservation(self.error_integral,
-                                          self._obs_size - observation_size(self.error_integral))
-        self._action = np.zeros((0, 1), np.float32)
+        n_act = self.layout.n_actions
+        if tuple(getattr(self.model.action_space, "shape", ())) != (n_act,):
+            raise ValueError(f"{str(self.files.model)!r} acts with shape "
+                             f"{getattr(self.model.action_space, 'shape', None)}; "
+                             f"{fam.name!r} ({fam.env_id}) needs ({n_act},)")
+        self._rebuild = PolicyObservation(
+            self.error_integral, self._obs_size - self.layout.size(self.error_integral),
+            layout=self.layout)
+        self._action = np.zeros((0, n_act), np.float32)
 
     def observation_sizes(self) -> dict[int, bool]:
         """The observation lengths a model of this controller may take -> whether that
-        length has the error integral: 9 -> False, 10 -> True."""
+        length has the error integral: 9 -> False, 10 -> True (a joint family: 11 ->
+        False)."""
+        if self.family.is_joint:
+            return {JOINT_OBS_SIZE: False}
         return {OBS_SIZE: False, observation_size(True): True}
 
     # --- the protocols ------------------------------------------------------------------
@@ -195,7 +241,7 @@ class PolicyController:
         dt_s = float(dt_s)
         if not math.isfinite(dt_s) or dt_s <= 0.0:
             raise ValueError(f"{self.name}: dt_s = {dt_s!r} must be a positive period, s")
-        low, high = check_spaces(self.name, observation_space, action_space)
+        low, high = self._check_spaces(observation_space, action_space)
         ratio = 1.0 / (self.policy_hz * dt_s)
         decimation = round(ratio)
         if decimation < 1 or abs(ratio - decimation) > 1e-6 * decimation:
@@ -210,8 +256,36 @@ class PolicyController:
         self._k = 0
         self.decisions = 0
         self._rebuild.reset(n, decimation * dt_s)
-        self._action = np.zeros((n, 1), np.float32)
+        self._action = np.zeros((n, self.layout.n_actions), np.float32)
         self.policy_obs = np.zeros((n, self._obs_size), np.float32)
+
+    def _check_spaces(self, observation_space: Any, action_space: Any) -> tuple[Any, Any]:
+        """The action bounds, after checking the spaces are those of the family's env.
+
+        :raises ValueError: another env's spaces (the message names the family to use)
+            or other shapes.
+        """
+        fam = self.family
+        joint_like = (getattr(observation_space, "shape", None) == (JOINT_OBS_SIZE,)
+                      and getattr(action_space, "shape", None) == (2,))
+        if not fam.is_joint:
+            if joint_like:
+                raise ValueError(f"{self.name!r} is a {fam.env_id} agent (one valve, "
+                                 "observation (9,)); these are PAM-Joint-v0's spaces: use "
+                                 + " or ".join(repr(f.name) for f in FAMILIES.values()
+                                               if f.is_joint and f.algo == fam.algo)
+                                 + " on the joint")
+            return check_spaces(self.name, observation_space, action_space)
+        if not (isinstance(action_space, gym.spaces.Box) and action_space.shape == (2,)
+                and isinstance(observation_space, gym.spaces.Box)
+                and observation_space.shape == (JOINT_OBS_SIZE,)):
+            rigs = [f.name for f in FAMILIES.values()
+                    if f.env_id != fam.env_id and f.algo == fam.algo and not f.is_residual]
+            raise ValueError(f"{self.name!r} is a {fam.env_id} agent: it needs the joint's "
+                             f"spaces, a Box observation of shape ({JOINT_OBS_SIZE},) and a "
+                             f"Box action of shape (2,), got {observation_space!r} and "
+                             f"{action_space!r}; on PAM-Track-v0 use {rigs[0]!r}")
+        return action_space.low.astype(np.float32), action_space.high.astype(np.float32)
 
     def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
               action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
@@ -230,17 +304,32 @@ class PolicyController:
         if self.dt_s is None:
             raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
                                "act_batch()")
+        if self.family.is_joint:
+            return self._act(_joint_batch(obs, self.n, self.name))
         return self._act(check_observation_batch(obs, self.n, self.name))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The action for one (loop-rate) observation: float32, shape (1,), in [-1, 1]:
-        ``act_batch(obs[None])[0]``."""
-        return act_one_rig(self, obs)
+        """The action for one (loop-rate) observation: float32, shape (1,) ((2,) for a
+        joint family), in [-1, 1]: ``act_batch(obs[None])[0]``."""
+        if not self.family.is_joint:
+            return act_one_rig(self, obs)
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
+        if self.n != 1:
+            raise RuntimeError(f"{self.name} was reset for n = {self.n} joints: use "
+                               "act_batch(obs) with one row per joint, or reset(...) for one")
+        arr = obs if isinstance(obs, np.ndarray) else np.asarray(obs)
+        if arr.shape != (JOINT_OBS_SIZE,):
+            raise ValueError(f"{self.name}: one observation of shape ({JOINT_OBS_SIZE},) "
+                             f"expected, got {arr.shape}; for a batch use reset_batch(n, "
+                             "...) and act_batch(obs)")
+        return self._act(_joint_batch(arr[None], 1, self.name))[0]
 
     # --- internals --------------------------------------------------------------------
     def _act(self, obs: np.ndarray) -> np.ndarray:
         if self._k % self.decimation == 0:
-            p_obs = self._rebuild.rebuild(obs, self._action[:, 0])
+            p_obs = self._rebuild.rebuild(obs, self._action[:, 0] if self._action.shape[1] == 1
+                                          else self._action)
             self.policy_obs = p_obs
             self.decisions += 1
             try:
@@ -254,8 +343,8 @@ class PolicyController:
         return self._action.copy()
 
     def _policy_actions(self, p_obs: np.ndarray) -> np.ndarray:
-        """The policy's actions for rebuilt observations (n, 9): (n, 1) float32, clipped
-        to the action space."""
+        """The policy's actions for rebuilt observations (n, 9): (n, 1) float32 ((n, 11)
+        and (n, 2) for a joint family), clipped to the action space."""
         o = p_obs
         if self.obs_rms is not None:
             o = np.clip((p_obs - self.obs_rms.mean) / self._std,
@@ -266,13 +355,13 @@ class PolicyController:
             a = np.concatenate([np.asarray(self.model.predict(
                 row[None], deterministic=self.deterministic)[0], np.float32).reshape(1, -1)
                 for row in o])
-        a = a[:, :1]
-        bad = ~np.isfinite(a[:, 0])
+        a = a[:, :self.layout.n_actions]
+        bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             rigs = np.flatnonzero(bad)
             out = np.clip(a, self._low, self._high).astype(np.float32)
             raise NonFiniteCommandError(
-                f"{self.name} computed a non-finite action ({a[rigs[0], 0]}) from "
+                f"{self.name} computed a non-finite action ({a[rigs[0]].tolist()}) from "
                 f"{p_obs[rigs[0]]} (rig {rigs[0]}; {rigs.size} of {a.shape[0]} rigs "
                 "failed)", rigs, out)
         return np.clip(a, self._low, self._high).astype(np.float32)
@@ -282,6 +371,62 @@ class PolicyController:
                 f"model={str(self.files.model)!r}, policy_hz={self.policy_hz:g})")
 
 
+class ObservationLayout:
+    """Where a policy observation's rebuilt fields are, and their scales (SI).
+
+    :param n_fields: the env's observation length (without the error integral).
+    :param position: the measured position's index (x_meas or theta_meas).
+    :param velocity: the measured rate's index (v_meas or omega_meas).
+    :param u_prev: the previous action's index, or a slice of them (the joint's two).
+    :param n_actions: the action's length.
+    :param position_scale: the position field's scale, SI.
+    :param velocity_scale: the rate field's scale, SI.
+    :param velocity_bound: the rate field's bound (scaled).
+    :param with_integral: whether the env has an error integral option (the rig).
+    """
+
+    def __init__(self, n_fields: int, position: int, velocity: int, u_prev: int | slice,
+                 n_actions: int, position_scale: float, velocity_scale: float,
+                 velocity_bound: float, with_integral: bool) -> None:
+        self.n_fields, self.position, self.velocity = n_fields, position, velocity
+        self.u_prev, self.n_actions = u_prev, n_actions
+        self.position_scale, self.velocity_scale = position_scale, velocity_scale
+        self.velocity_bound, self.with_integral = velocity_bound, with_integral
+
+    def size(self, error_integral: bool) -> int:
+        """The observation's length, with the error integral if asked (rig only)."""
+        return observation_size(error_integral) if self.with_integral else self.n_fields
+
+
+#: PAM-Track-v0's observation (:mod:`pam_gym.observation`).
+RIG_LAYOUT = ObservationLayout(OBS_SIZE, OBS_X_MEAS, OBS_V_MEAS, OBS_U_PREV, 1,
+                               OBS_SCALES[OBS_X_MEAS], OBS_SCALES[OBS_V_MEAS],
+                               OBS_BOUNDS[OBS_V_MEAS], True)
+#: PAM-Joint-v0's observation (:mod:`pam_gym.joint_observation`).
+JOINT_LAYOUT = ObservationLayout(JOINT_OBS_SIZE, OBS_THETA_MEAS, OBS_OMEGA_MEAS,
+                                 slice(OBS_U1_PREV, OBS_U2_PREV + 1), 2,
+                                 JOINT_OBS_SCALES[OBS_THETA_MEAS],
+                                 JOINT_OBS_SCALES[OBS_OMEGA_MEAS],
+                                 JOINT_OBS_BOUNDS[OBS_OMEGA_MEAS], False)
+
+
+def _joint_batch(obs: Any, n: int, owner: str) -> np.ndarray:
+    """A batch of joint observations as a float32/float64 array of shape (n, 11).
+
+    :raises TypeError: another dtype. :raises ValueError: another shape or row count.
+    """
+    arr = obs if isinstance(obs, np.ndarray) else np.asarray(obs)
+    if arr.dtype != np.float32 and arr.dtype != np.float64:
+        raise TypeError(f"{owner}: observations must be float32 (the env's dtype) or "
+                        f"float64, got dtype {arr.dtype}; pass the env's observation "
+                        "unchanged")
+    if arr.ndim != 2 or arr.shape != (n, JOINT_OBS_SIZE):
+        raise ValueError(f"{owner}: act_batch takes a batch of shape ({n}, "
+                         f"{JOINT_OBS_SIZE}) (n = {n} from reset_batch; PAM-Joint-v0's "
+                         f"observation), got shape {arr.shape}")
+    return arr
+
+
 class PolicyObservation:
     """The observation a ``policy_hz`` env would give at a decision, rebuilt per rig from
     the loop-rate observation (the module table), for the plain policies and the residual
@@ -289,11 +434,18 @@ class PolicyObservation:
 
     :param error_integral: add the error integral (the controller's own running sum).
     :param extra: trailing fields the caller fills (0, or 1 for the residual), zero here.
+    :param layout: the env's fields (:data:`RIG_LAYOUT`, default, or
+        :data:`JOINT_LAYOUT`).
     """
 
-    def __init__(self, error_integral: bool, extra: int = 0) -> None:
+    def __init__(self, error_integral: bool, extra: int = 0,
+                 layout: ObservationLayout = RIG_LAYOUT) -> None:
         self.error_integral = bool(error_integral)
-        self.size = observation_size(self.error_integral) + int(extra)
+        if self.error_integral and not layout.with_integral:
+            raise ValueError("PAM-Joint-v0's observation has no error integral; pass "
+                             "error_integral=False")
+        self.layout = layout
+        self.size = layout.size(self.error_integral) + int(extra)
         self.period = 0.0
         self._x_last = np.zeros(0)
         self._integral = np.zeros(0)
@@ -316,17 +468,20 @@ class PolicyObservation:
                 rows: np.ndarray | None = None) -> np.ndarray:
         """The policy's observations at a decision: (m, size) float32.
 
-        :param obs: the loop-rate observations (m, 9) of the ``rows`` (default all).
-        :param u_prev: each rig's previous policy action (m,) (0 at its first decision).
+        :param obs: the loop-rate observations (m, 9) of the ``rows`` (default all;
+            (m, 11) on the joint's layout).
+        :param u_prev: each rig's previous policy action (m,) (0 at its first decision;
+            (m, 2) on the joint's layout).
         """
+        lay = self.layout
         sel = slice(None) if rows is None else rows
         obs = obs.astype(np.float32, copy=False)
-        x = obs[:, OBS_X_MEAS].astype(np.float64) * OBS_SCALES[OBS_X_MEAS]
+        x = obs[:, lay.position].astype(np.float64) * lay.position_scale
         p_obs = np.zeros((obs.shape[0], self.size), np.float32)
-        p_obs[:, :OBS_SIZE] = obs
+        p_obs[:, :lay.n_fields] = obs
         period = self.period
         fresh = self._fresh[sel]
-        v = (x - self._x_last[sel]) / period / OBS_SCALES[OBS_V_MEAS]
+        v = (x - self._x_last[sel]) / period / lay.velocity_scale
         e = obs[:, OBS_ERROR_MEAS].astype(np.float64) * OBS_SCALES[OBS_ERROR_MEAS]
         integral = np.clip(self._integral[sel] + e * period, -ERROR_INTEGRAL_LIMIT,
                            ERROR_INTEGRAL_LIMIT)
@@ -334,9 +489,9 @@ class PolicyObservation:
         integral = np.where(fresh, 0.0, integral)
         if self.error_integral:
             p_obs[:, OBS_ERROR_INTEGRAL] = integral / ERROR_INTEGRAL_SCALE
-        bound = OBS_BOUNDS[OBS_V_MEAS]
-        p_obs[:, OBS_V_MEAS] = np.clip(v, -bound, bound)
-        p_obs[:, OBS_U_PREV] = u_prev
+        bound = lay.velocity_bound
+        p_obs[:, lay.velocity] = np.clip(v, -bound, bound)
+        p_obs[:, lay.u_prev] = u_prev
         self._integral[sel] = integral
         self._x_last[sel] = x
         self._fresh[sel] = False
@@ -355,6 +510,11 @@ def _load_model(algo: str, path: Path, sizes: dict[int, bool] | None = None) -> 
     shape = getattr(model.observation_space, "shape", None)
     if sizes is None:  # a plain policy's
         sizes = {OBS_SIZE: False, observation_size(True): True}
+    if shape not in {(k,) for k in sizes} and len(sizes) == 1:
+        (size,) = sizes
+        raise ValueError(f"{str(path)!r} was trained on observations of shape {shape}; "
+                         f"this controller gives ({size},) (PAM-Joint-v0's observation); a "
+                         "PAM-Track-v0 model loads with a rig family (e.g. 'ppo', 'sac')")
     if shape not in {(k,) for k in sizes}:
         without, with_ = (k for k, v in sorted(sizes.items(), key=lambda kv: kv[1]))
         raise ValueError(f"{str(path)!r} was trained on observations of shape {shape}; "

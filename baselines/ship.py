@@ -53,6 +53,12 @@ def run_family(card: dict, family: str | None = None) -> PolicyFamily:
     algo = str(card.get("algorithm", "")).lower()
     name = family or card.get("family") or algo
     fam = get_family(name)
+    env_id = card.get("env_id") or FAMILIES["ppo"].env_id
+    if fam.env_id != env_id:
+        fits = [f.name for f in FAMILIES.values() if f.env_id == env_id and f.algo == algo]
+        raise ValueError(f"family {fam.name!r} is {fam.env_id} agents; the run was trained "
+                         f"on {env_id} (its model card): pass --family with one of "
+                         + (", ".join(fits) or f"the {env_id} families"))
     if fam.algo != algo:
         raise ValueError(f"family {fam.name!r} is {fam.algo.upper()} agents; the run holds a "
                          f"{algo.upper()} model: pass --family with one of "
@@ -120,7 +126,8 @@ def copy_run(run: str | Path, which: str = "best", dest_root: Path = POLICIES_DI
         best = ev.loc[ev["mean_return"].idxmax()]
         card["shipped_model_timesteps"] = int(best["timesteps"])
         card["held_out_best"] = {k: float(best[k]) for k in
-                                 ("mean_return", "mean_abs_error_mm", "max_error_mm")}
+                                 ("mean_return", "mean_abs_error_mm", "max_error_mm",
+                                  "mean_abs_error_deg", "max_error_deg") if k in best}
     else:
         card["shipped_model_timesteps"] = int(card["timesteps_done"])
     from pam_gym.baselines.config import default_config_path

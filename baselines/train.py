@@ -1,4 +1,5 @@
-"""``pam-train``: train a PPO, SAC or TD3 agent on ``PAM-Track-v0`` (random references).
+"""``pam-train``: train a PPO, SAC or TD3 agent on ``PAM-Track-v0`` or ``PAM-Joint-v0``
+(random references).
 
 ::
 
@@ -7,12 +8,26 @@
     pam-train --algo td3 --config my_td3.yml --out runs/td3x --force
     pam-train --algo ppo --seeds 0-4 --out runs/ppo           # runs/ppo/seed_0 .. seed_4
     pam-train --algo ppo --n-envs 64 --config ppo64.yml --out runs/ppo64
+    pam-train --algo ppo --config baselines/hyperparams/ppo_joint.yml --seeds 0-4 \
+        --out runs/ppo_joint                                # the antagonistic joint
 
 The hyperparameters come from ``baselines/hyperparams/<algo>.yml`` (rl-zoo3 format,
 :mod:`pam_gym.baselines.config`) or ``--config``. The agent trains on the ``random`` reference
 family only, never on the five evaluation experiments; every ``--eval-freq`` steps it is
 scored deterministically on a fixed set of HELD-OUT random references (env seeds
 10000, 10001, ..., disjoint from the training envs' seeds ``seed .. seed + n_envs - 1``).
+
+The env is the config's top-level key (:mod:`pam_gym.baselines.config`): a file keyed
+``PAM-Joint-v0`` (``baselines/hyperparams/ppo_joint.yml``, ``sac_joint.yml``) trains an
+agent acting on both valves of the antagonistic joint, on its random references, through
+:class:`pam_gym.baselines.vec_env.NativeJointVecEnv` (``--vec-env dummy``: a
+``DummyVecEnv`` of scalar ``PAM-Joint-v0`` envs, the same trajectories bit for bit). Its
+held-out references are the joint's random ones at the same env seeds; its
+``evaluations.csv`` gives the error in mm of cable at the pulley (``r |theta -
+theta_D|``) and also in degrees (``mean_abs_error_deg``, ``max_error_deg``); its model
+card records ``env_id: PAM-Joint-v0`` and its family (``ppo_joint``, ``sac_joint``).
+PAM-Track-v0's own options (the error integral, the residual ``env_wrapper``, the rig
+fidelity) are refused for it (:mod:`pam_gym.baselines.train_envs`).
 
 A config whose ``env_wrapper`` is the residual on PISMC (``baselines/hyperparams/
 pismc_ppo.yml``, :mod:`pam_gym.baselines.residual`) trains the ``pismc+ppo`` family:
@@ -48,7 +63,8 @@ file                    content
                         ``best_vecnormalize.pkl``)
 ``model_card.json``     algorithm, hyperparameters, seeds, command, wall time, scores
 ``evaluations.csv``     held-out evaluation: timesteps, wall_s, mean_return,
-                        mean_abs_error_mm, max_error_mm
+                        mean_abs_error_mm, max_error_mm (the joint's: then
+                        mean_abs_error_deg, max_error_deg)
 ``progress.csv``        SB3's training log (``log.txt`` the same as text)
 ``checkpoints/``        ``model_<n>_steps.zip`` every ``--checkpoint-freq`` steps (with
                         ``model_vecnormalize_<n>_steps.pkl``); on Ctrl-C
@@ -110,6 +126,12 @@ from pam_gym.baselines.files import (
     interrupted_checkpoint,
     stats_path_for,
 )
+from pam_gym.baselines.train_envs import (
+    TRAIN_ENV_IDS,
+    env_class,
+    error_columns,
+    tracking_errors,
+)
 from pam_gym.cli_args import (
     ArgumentParser,
     check_writable_folder,
@@ -149,8 +171,9 @@ VEC_ENVS: tuple[str, ...] = ("native", "dummy")
 
 
 def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description="Train an SB3 agent on PAM-Track-v0 (random "
-                "references, lab fidelity) and save it with its model card.")
+    p = ArgumentParser(prog=PROG, description="Train an SB3 agent on PAM-Track-v0, or on "
+                "PAM-Joint-v0 with a config keyed PAM-Joint-v0 (random references), and save "
+                "it with its model card.")
     p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
     p.add_argument("--timesteps", type=int_at_least(1), default=None, metavar="N",
                    help="env steps to train, 1 to 2^63 - 1 (default: n_timesteps of the "
@@ -287,7 +310,7 @@ def _holds_a_run(out: Path) -> bool:
             continue
         if name == RUN_MARKER and doc.get("written_by") == PROG:
             return True
-        if (name == MODEL_CARD and doc.get("env_id") == ENV_ID
+        if (name == MODEL_CARD and doc.get("env_id") in TRAIN_ENV_IDS
                 and str(doc.get("algorithm", "")).lower() in ALGOS):
             return True
     return False
@@ -327,7 +350,8 @@ def _check_out(out: Path, force: bool) -> None:
                           "choose another directory")
     if not _holds_a_run(out):
         raise ConfigError(f"--out {shown} --force: the folder holds no pam-train run "
-                          f"(no {RUN_MARKER} nor {MODEL_CARD} of {ENV_ID}); --force "
+                          f"(no {RUN_MARKER} nor {MODEL_CARD} of "
+                          f"{' or '.join(TRAIN_ENV_IDS)}); --force "
                           "replaces only an earlier pam-train run: choose another directory")
 
 
@@ -336,9 +360,10 @@ def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noq
     """The training ``VecEnv``: ``n_envs`` envs seeded ``seed .. seed + n_envs - 1``,
     wrapped in ``VecNormalize`` if the config says so.
 
-    :param vec_env: ``native`` (a :class:`~pam_gym.baselines.vec_env.NativeVecEnv` in a
+    :param vec_env: ``native`` (a :class:`~pam_gym.baselines.vec_env.NativeVecEnv`, or
+        for ``PAM-Joint-v0`` a :class:`~pam_gym.baselines.vec_env.NativeJointVecEnv`, in a
         ``VecMonitor``) or ``dummy`` (SB3's ``make_vec_env``: a ``DummyVecEnv`` of scalar
-        envs, each in a ``Monitor``); the same trajectories bit for bit.
+        envs of ``cfg.env_id``, each in a ``Monitor``); the same trajectories bit for bit.
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -353,13 +378,14 @@ def make_train_env(cfg: TrainConfig, seed: int, vec_env: str = "native"):  # noq
     elif vec_env == "native":
         from pam_gym.baselines.vec_env import make_native_vec_env
 
-        venv = make_native_vec_env(cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
+        venv = make_native_vec_env(cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs,
+                                   env_id=cfg.env_id)
     elif vec_env == "dummy":
         import gymnasium as gym
         from stable_baselines3.common.env_util import make_vec_env
 
         def factory(**kwargs: Any) -> gym.Env:
-            return _make_env(kwargs, residual)
+            return _make_env(kwargs, residual, cfg.env_id)
 
         venv = make_vec_env(factory, n_envs=cfg.n_envs, seed=seed, env_kwargs=cfg.env_kwargs)
     else:
@@ -376,14 +402,16 @@ def _residual_kwargs(cfg: TrainConfig) -> dict[str, Any]:
             "error_integral": spec.error_integral}
 
 
-def _make_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None = None) -> Any:
-    """One training env: ``PAM-Track-v0``, in the residual wrapper when ``residual``
-    holds its arguments (:class:`pam_gym.baselines.residual.PISMCResidual`)."""
+def _make_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None = None,
+              env_id: str = ENV_ID) -> Any:
+    """One training env: ``env_id`` (default ``PAM-Track-v0``), in the residual wrapper
+    when ``residual`` holds its arguments (:class:`pam_gym.baselines.residual.PISMCResidual`,
+    PAM-Track-v0 only)."""
     import gymnasium as gym
 
     import pam_gym  # noqa: F401
 
-    env = gym.make(ENV_ID, disable_env_checker=True, **env_kwargs)
+    env = gym.make(env_id, disable_env_checker=True, **env_kwargs)
     if residual is not None:
         from pam_gym.baselines.residual import PISMCResidual
 
@@ -393,21 +421,29 @@ def _make_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None = None
 
 def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
                     normalizer: Any = None,
-                    residual: dict[str, Any] | None = None) -> dict[str, float]:
+                    residual: dict[str, Any] | None = None,
+                    env_id: str = ENV_ID) -> dict[str, float]:
     """Deterministic episodes on the held-out random references (seeds 10000, ...).
 
     :param model: an SB3 model. :param env_kwargs: the training env's kwargs.
     :param n_episodes: number of references. :param normalizer: a ``VecNormalize`` whose
         observation statistics the model expects, or None.
     :param residual: the residual wrapper's arguments for a residual policy, or None.
+    :param env_id: the env (``PAM-Track-v0`` or ``PAM-Joint-v0``).
     :return: ``mean_return``, ``mean_abs_error_mm`` (over all policy steps) and
         ``max_error_mm`` (worst |x - x_D| after the first second of each episode), at
-        the policy's rate.
+        the policy's rate; on the joint the error is ``r |theta - theta_D|`` (mm of cable
+        at the pulley), with ``mean_abs_error_deg`` and ``max_error_deg`` after them
+        (:func:`pam_gym.baselines.train_envs.tracking_errors`).
     """
     if residual is not None:
         return _residual_held_out(model, env_kwargs, n_episodes, normalizer, residual)
-    env = _make_env(env_kwargs, residual)
-    returns, abs_err, max_err = [], [], []
+    env = _make_env(env_kwargs, residual, env_id)
+    columns = error_columns(env_id)
+    n_units = len(columns) // 2
+    returns: list[float] = []
+    abs_err: list[list[float]] = [[] for _ in range(n_units)]
+    max_err: list[list[float]] = [[] for _ in range(n_units)]
     try:
         for i in range(n_episodes):
             obs, _ = env.reset(seed=HELD_OUT_SEED + i)
@@ -417,20 +453,23 @@ def held_out_scores(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
                 action, _ = model.predict(o, deterministic=True)
                 obs, r, term, trunc, info = env.step(action)
                 total += r
-                errs.append(abs(info["x"] - info["x_ref"]))
+                errs.append(tracking_errors(env_id, env, info))
                 ts.append(info["t"])
                 if term or trunc:
                     break
-            e = np.asarray(errs) * 1e3
             returns.append(total)
-            abs_err.append(float(e.mean()))
-            late = e[np.asarray(ts) >= 1.0]
-            max_err.append(float(late.max()) if late.size else float(e.max()))
+            late_steps = np.asarray(ts) >= 1.0
+            for u, e in enumerate(np.asarray(errs).T):
+                abs_err[u].append(float(e.mean()))
+                late = e[late_steps]
+                max_err[u].append(float(late.max()) if late.size else float(e.max()))
     finally:
         env.close()
-    return {"mean_return": float(np.mean(returns)),
-            "mean_abs_error_mm": float(np.mean(abs_err)),
-            "max_error_mm": float(np.mean(max_err))}
+    scores = {"mean_return": float(np.mean(returns))}
+    for u in range(n_units):  # columns: (mean_abs_<unit>, max_<unit>) per unit
+        scores[columns[2 * u]] = float(np.mean(abs_err[u]))
+        scores[columns[2 * u + 1]] = float(np.mean(max_err[u]))
+    return {k: scores[k] for k in ("mean_return", *columns)}
 
 
 def _residual_held_out(model: Any, env_kwargs: dict[str, Any], n_episodes: int,
@@ -480,14 +519,16 @@ _EVAL_COLUMNS = ("timesteps", "wall_s", "mean_return", "mean_abs_error_mm", "max
 
 
 def _append_eval(path: Path, timesteps: int, wall_s: float, s: dict[str, float]) -> None:
-    """One row of ``evaluations.csv`` (the header is written if the file is new)."""
+    """One row of ``evaluations.csv`` (the header is written if the file is new): the
+    held-out scores in their order (:func:`held_out_scores`; the joint's add degrees)."""
     new = not path.is_file()
+    errors = [k for k in s if k != "mean_return"]
     with path.open("a", newline="") as f:
         w = csv.writer(f)
         if new:
-            w.writerow(_EVAL_COLUMNS)
+            w.writerow(_EVAL_COLUMNS[:3] + tuple(errors))
         w.writerow([int(timesteps), f"{wall_s:.1f}", f"{s['mean_return']:.4f}",
-                    f"{s['mean_abs_error_mm']:.5f}", f"{s['max_error_mm']:.5f}"])
+                    *(f"{s[k]:.5f}" for k in errors)])
 
 
 def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
@@ -508,7 +549,8 @@ def _callbacks(out: Path, cfg: TrainConfig, eval_freq: int, eval_episodes: int,
         def evaluate(self) -> None:
             norm = self.model.get_vec_normalize_env()
             s = held_out_scores(self.model, cfg.env_kwargs, eval_episodes, norm,
-                                None if cfg.residual is None else _residual_kwargs(cfg))
+                                None if cfg.residual is None else _residual_kwargs(cfg),
+                                cfg.env_id)
             self.last = s
             _append_eval(self.path, self.num_timesteps, time.perf_counter() - t0, s)
             for k, v in s.items():
@@ -646,7 +688,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
                           + (f" --vec-env {vec_env}" if vec_env != "native" else ""))
     # The marker first: a run stopped at any point from here on can be replaced.
     (out / RUN_MARKER).write_text(json.dumps(
-        {"written_by": PROG, "algorithm": algo.upper(), "env_id": ENV_ID,
+        {"written_by": PROG, "algorithm": algo.upper(), "env_id": cfg.env_id,
          "command": command}, indent=2) + "\n")
     for entry in _RUN_ENTRIES[1:]:  # --force: the earlier run's files, nothing else
         path = out / entry
@@ -676,7 +718,7 @@ def train(algo: str, out: str | Path, *, timesteps: int | None = None, seed: int
     cbs = _callbacks(out, cfg, eval_freq, eval_episodes, checkpoint_freq, total, progress, t0)
     held = cbs[1]
     card: dict[str, Any] = {
-        "algorithm": algo.upper(), "family": cfg.family, "env_id": ENV_ID,
+        "algorithm": algo.upper(), "family": cfg.family, "env_id": cfg.env_id,
         "env_kwargs": cfg.env_kwargs,
         "residual": None if cfg.residual is None else cfg.residual.as_dict(),
         "policy_hz": cfg.policy_hz, "hyperparameters": cfg.raw, "config_file": cfg.path,
@@ -733,7 +775,12 @@ def _checked_setup(algo: str, config: str | Path | None, timesteps: int | None,
     import dataclasses
 
     cfg = load_config(algo, config)
-    cfg.family  # noqa: B018 - a residual no family has is refused before anything runs
+    cfg.family  # noqa: B018 - a residual (or joint agent) no family has is refused here
+    if cfg.env_id != ENV_ID:  # the joint's arguments, checked by its env before a file
+        try:
+            env_class(cfg.env_id)(**cfg.env_kwargs).close()
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{cfg.path}: env_kwargs {cfg.env_kwargs}: {err}") from None
     if vec_env not in VEC_ENVS:
         raise ConfigError(f"vec_env = {vec_env!r}; choose one of {', '.join(VEC_ENVS)}")
     if vec_env == "dummy" and cfg.native_wrapper:
@@ -817,7 +864,8 @@ def _finish(model: Any, out: Path, cfg: TrainConfig, card: dict[str, Any], held:
         if norm is not None:
             norm.save(str(out / VECNORMALIZE))
     final = held_out_scores(model, cfg.env_kwargs, eval_episodes, norm,
-                            None if cfg.residual is None else _residual_kwargs(cfg))
+                            None if cfg.residual is None else _residual_kwargs(cfg),
+                            cfg.env_id)
     try:
         _write_final(model, out, card, held, final, norm, wall, t0)
     except KeyboardInterrupt as err:  # came while the last files were written: all are
@@ -872,10 +920,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             f = card["held_out_final"]
             where = (seed_folder(args.out, card["seed"]) if args.seeds is not None
                      else args.out)
+            deg = (f" ({f['mean_abs_error_deg']:.3f} deg)" if "mean_abs_error_deg" in f
+                   else "")
             print(f"{PROG}: {card['algorithm']} seed {card['seed']} done in "
                   f"{card['wall_clock_s']:.0f} s, {card['timesteps_done']} steps; held-out "
                   f"mean return {f['mean_return']:.1f}, mean |error| "
-                  f"{f['mean_abs_error_mm']:.3f} mm; saved to {where}")
+                  f"{f['mean_abs_error_mm']:.3f} mm{deg}; saved to {where}")
         return 0
     except (ConfigError, MissingExtraError) as err:
         fail(PROG, err)

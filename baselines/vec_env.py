@@ -65,6 +65,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402
 )
 
 from pam_gym.episode import draw_episode, fill_noise  # noqa: E402
+from pam_gym.joint_kernel import INFO_KEYS as JOINT_INFO_KEYS  # noqa: E402
+from pam_gym.joint_kernel import REPORT_SLOTS as JOINT_REPORT_SLOTS  # noqa: E402
+from pam_gym.joint_kernel import read_batch_report as read_joint_report  # noqa: E402
+from pam_gym.joint_kernel import step_batch as joint_step_batch  # noqa: E402
+from pam_gym.joint_settings import draw_joint_episode  # noqa: E402
+from pam_gym.joint_vector_env import PAMJointVectorEnv  # noqa: E402
 from pam_gym.kernel import (  # noqa: E402
     INFO_KEYS,
     NOISE_BLOCK,
@@ -75,10 +81,12 @@ from pam_gym.kernel import (  # noqa: E402
     simulation_error,
     step_batch,
 )
+from pam_gym.registration import ENV_ID, JOINT_ENV_ID  # noqa: E402
 from pam_gym.vector_env import PAMTrackVectorEnv  # noqa: E402
 
-__all__ = ["NativeVecEnv", "ResidualVecEnv", "make_native_vec_env", "make_residual_vec_env",
-           "native_vec_env", "pin_torch_threads"]
+__all__ = ["NATIVE_VEC_ENVS", "NativeJointVecEnv", "NativeVecEnv", "ResidualVecEnv",
+           "make_native_vec_env", "make_residual_vec_env", "native_vec_env",
+           "pin_torch_threads"]
 
 #: ``get_attr`` names that differ per env: the scalar env's attribute -> the native
 #: env's list of them.
@@ -176,10 +184,54 @@ class _SameStepVectorEnv(PAMTrackVectorEnv):
         return obs, rewards, terminated, truncated, info
 
 
-def _info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """One scalar-env ``info`` dict (Python floats) per env, from the batched ``info``."""
-    columns = [info[key].tolist() for key in INFO_KEYS]
-    return [dict(zip(INFO_KEYS, values, strict=True)) for values in zip(*columns, strict=True)]
+class _SameStepJointVectorEnv(PAMJointVectorEnv):
+    """The joint's native vector env, plus :meth:`reset_ended`, as
+    :class:`_SameStepVectorEnv` does it for the rig: the ended envs draw their next
+    episode from their own generator (:func:`pam_gym.joint_settings.draw_joint_episode`)
+    and the joint kernel's reset runs on them only
+    (:func:`pam_gym.joint_kernel.step_batch` with their done flags set). It works on the
+    joint env's internal arrays; ``tests/test_joint_rl.py`` holds it to a
+    ``DummyVecEnv`` of scalar joint envs bit for bit.
+    """
+
+    def reset_ended(self) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Reset every env that ended on the last step.
+
+        :return: ``(idx, obs, info)``: the envs reset (int array), their first
+            observations (len(idx), 11) float32 and their reset ``info`` (arrays of
+            len(idx), SI units).
+        """
+        idx = np.flatnonzero(self._done)
+        for i in idx:
+            self._install(i, draw_joint_episode(self._env_settings[i], self._ref_specs[i],
+                                                self._rngs[i], self._noise[i]))
+        m = idx.size
+        sims = self._sims[idx]
+        obs = np.empty((m, self.single_observation_space.shape[0]), dtype=np.float32)
+        out = np.empty((len(JOINT_REPORT_SLOTS), m))
+        done = np.ones(m, dtype=bool)  # on entry: reset these
+        joint_step_batch(sims, self._params[idx], self._joints[idx], self._breaks[idx],
+                         self._coefs[idx], self._sines[idx], self._sizes[idx],
+                         self._noise[idx], obs, np.zeros((m, 2)), done, out,
+                         np.empty(m, dtype=bool), np.empty(m, dtype=bool),
+                         np.empty(m, dtype=np.int64), 1)
+        self._sims[idx] = sims
+        self._done[idx] = False
+        self._n_done = 0
+        _, info = read_joint_report(out)
+        for k, i in enumerate(idx[idx < self._n_rendered]):
+            self._traces[i].clear()
+            self._traces[i].push(float(info["t"][k]), float(info["theta"][k]),
+                                 float(info["theta_ref"][k]))
+        return idx, obs, info
+
+
+def _info_dicts(info: dict[str, np.ndarray],
+                keys: tuple[str, ...] = INFO_KEYS) -> list[dict[str, Any]]:
+    """One scalar-env ``info`` dict (Python floats) per env, from the batched ``info``
+    (``keys``: the env's info keys, the rig's by default)."""
+    columns = [info[key].tolist() for key in keys]
+    return [dict(zip(keys, values, strict=True)) for values in zip(*columns, strict=True)]
 
 
 class NativeVecEnv(VecEnv):
@@ -193,8 +245,17 @@ class NativeVecEnv(VecEnv):
     :raises ValueError: a bad ``num_envs`` or argument (the native env's checks).
     """
 
+    #: The env id whose scalar envs this VecEnv reproduces.
+    env_id: str = ENV_ID
+    #: The native vector env class (with ``reset_ended``).
+    _vector_class: type = _SameStepVectorEnv
+    #: The scalar env's ``info`` keys.
+    _info_keys: tuple[str, ...] = INFO_KEYS
+    #: ``get_attr`` names that differ per env -> the native env's list of them.
+    _per_env_attrs: dict[str, str] = _PER_ENV_ATTRS
+
     def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
-        self.vector_env = _SameStepVectorEnv(num_envs=num_envs, **env_kwargs)
+        self.vector_env = self._vector_class(num_envs=num_envs, **env_kwargs)
         #: The reference each env keeps for its later episodes (for per-env options).
         self._references: list[Any] = [env_kwargs.get("reference", "random")] * num_envs
         self._actions: np.ndarray | None = None
@@ -221,7 +282,7 @@ class NativeVecEnv(VecEnv):
         obs, info = self.vector_env.reset(seed=seeds if all(given) else None,
                                           options=options)
         self._references = references
-        self.reset_infos = _info_dicts(info)
+        self.reset_infos = _info_dicts(info, self._info_keys)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -233,7 +294,7 @@ class NativeVecEnv(VecEnv):
             return None, self._references
         unknown = sorted({key for opt in self._options for key in opt} - {"reference"})
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; PAM-Track-v0 takes only "
+            raise ValueError(f"unknown reset option(s) {unknown}; {self.env_id} takes only "
                              "{'reference': id or Reference}")
         references = [opt.get("reference", ref)
                       for opt, ref in zip(self._options, self._references, strict=True)]
@@ -256,7 +317,7 @@ class NativeVecEnv(VecEnv):
         actions, self._actions = self._actions, None
         obs, rewards, terminated, truncated, info = self.vector_env.step(actions)
         dones = terminated | truncated
-        infos = _info_dicts(info)
+        infos = _info_dicts(info, self._info_keys)
         for entry, cut in zip(infos, (truncated & ~terminated).tolist(), strict=True):
             entry["TimeLimit.truncated"] = cut
         if dones.any():
@@ -264,7 +325,7 @@ class NativeVecEnv(VecEnv):
             for i in idx:
                 infos[i]["terminal_observation"] = obs[i].copy()
             obs[idx] = first_obs
-            for i, entry in zip(idx, _info_dicts(reset_info), strict=True):
+            for i, entry in zip(idx, _info_dicts(reset_info, self._info_keys), strict=True):
                 self.reset_infos[i] = entry
         return obs, rewards.astype(np.float32), dones, infos
 
@@ -300,8 +361,8 @@ class NativeVecEnv(VecEnv):
         :raises AttributeError: the native env has no such attribute.
         """
         idx = self._indices(indices)
-        if attr_name in _PER_ENV_ATTRS:
-            values = getattr(self.vector_env, _PER_ENV_ATTRS[attr_name])
+        if attr_name in self._per_env_attrs:
+            values = getattr(self.vector_env, self._per_env_attrs[attr_name])
             return [values[i] for i in idx]
         value = getattr(self.vector_env, _SINGLE_SPACES.get(attr_name, attr_name))
         return [value for _ in idx]
@@ -313,7 +374,7 @@ class NativeVecEnv(VecEnv):
             use ``set_options``; ``params``, ``lab``: make the env with them).
         """
         self._all_envs(indices, "set_attr")
-        if attr_name in _PER_ENV_ATTRS or attr_name in _SINGLE_SPACES:
+        if attr_name in self._per_env_attrs or attr_name in _SINGLE_SPACES:
             raise ValueError(f"set_attr({attr_name!r}) would not change the envs; pass the "
                              "reference with set_options({'reference': r}) before reset(), "
                              "and params or fidelity when making the env")
@@ -347,6 +408,45 @@ class NativeVecEnv(VecEnv):
         return list(self.vector_env.render())
 
 
+class NativeJointVecEnv(NativeVecEnv):
+    """``num_envs`` ``PAM-Joint-v0`` joints as one SB3 ``VecEnv``: :class:`NativeVecEnv`
+    on the joint's native vector env (:class:`pam_gym.joint_vector_env.PAMJointVectorEnv`),
+    with the same conventions and the same guarantee: bit for bit SB3's ``DummyVecEnv``
+    of scalar ``PAM-Joint-v0`` envs made with the same arguments and seeds (env i gets
+    ``s + i``), over any number of autoresets; one compiled step for all envs.
+
+    Observations (num_envs, 11) float32, actions (num_envs, 2); ``infos`` hold the scalar
+    joint env's keys (``t``, ``theta``, ``theta_ref``, ...). ``get_attr`` gives each env's
+    ``reference``, ``joint`` and ``lab`` (the scalar env's attribute names).
+
+    :param num_envs: number of envs, >= 1.
+    :param env_kwargs: the arguments of ``gym.make("PAM-Joint-v0", ...)``
+        (:class:`pam_gym.joint_env.PAMJointEnv`) and the native env's ``num_threads``.
+    """
+
+    env_id = JOINT_ENV_ID
+    _vector_class = _SameStepJointVectorEnv
+    _info_keys = JOINT_INFO_KEYS
+    _per_env_attrs = {"reference": "references", "joint": "joints", "lab": "labs"}
+
+
+#: The SB3 VecEnv over each env's native vector env, by env id.
+NATIVE_VEC_ENVS: dict[str, type[NativeVecEnv]] = {ENV_ID: NativeVecEnv,
+                                                  JOINT_ENV_ID: NativeJointVecEnv}
+
+
+def _native_class(env_id: str) -> type[NativeVecEnv]:
+    """The :data:`NATIVE_VEC_ENVS` entry of ``env_id``.
+
+    :raises ValueError: an env without one.
+    """
+    try:
+        return NATIVE_VEC_ENVS[env_id]
+    except (KeyError, TypeError):
+        raise ValueError(f"env_id = {env_id!r} has no native SB3 VecEnv; choose one of "
+                         f"{', '.join(NATIVE_VEC_ENVS)}") from None
+
+
 def pin_torch_threads(n: int = 1) -> None:
     """Run torch on ``n`` threads, and keep it there once the native env runs in parallel.
 
@@ -369,18 +469,22 @@ def pin_torch_threads(n: int = 1) -> None:
 
 def make_native_vec_env(n_envs: int, seed: int | None = None,
                         env_kwargs: dict[str, Any] | None = None,
-                        monitor_file: str | Path | None = None) -> VecMonitor:
-    """SB3's ``make_vec_env`` for the native env: a :class:`NativeVecEnv` in a ``VecMonitor``.
+                        monitor_file: str | Path | None = None,
+                        env_id: str = ENV_ID) -> VecMonitor:
+    """SB3's ``make_vec_env`` for the native env: a :class:`NativeVecEnv` (or, for
+    ``env_id="PAM-Joint-v0"``, a :class:`NativeJointVecEnv`) in a ``VecMonitor``.
 
     The same envs, seeds and episode statistics as
-    ``make_vec_env(PAM-Track-v0, n_envs, seed, env_kwargs)`` (a ``Monitor`` per scalar env
+    ``make_vec_env(env_id, n_envs, seed, env_kwargs)`` (a ``Monitor`` per scalar env
     in a ``DummyVecEnv``), in one process and one compiled step.
 
     :param n_envs: number of envs. :param seed: env i gets ``seed + i`` at the first
         reset (None: fresh entropy). :param env_kwargs: ``gym.make`` arguments.
     :param monitor_file: ``VecMonitor``'s csv file, or None for none.
+    :param env_id: ``PAM-Track-v0`` (default) or ``PAM-Joint-v0`` (:data:`NATIVE_VEC_ENVS`).
+    :raises ValueError: another env id.
     """
-    venv = NativeVecEnv(n_envs, **(env_kwargs or {}))
+    venv = _native_class(env_id)(n_envs, **(env_kwargs or {}))
     if seed is not None:
         venv.seed(seed)
     return VecMonitor(venv, filename=None if monitor_file is None else str(monitor_file))
@@ -397,22 +501,22 @@ def native_vec_env(venv: VecEnv) -> VecEnv:
     arguments and seeds, in a ``VecMonitor`` writing ``<log folder>/native.monitor.csv``
     (rl-zoo3's per-env ``<i>.monitor.csv`` stay with their header only).
 
-    :param venv: the ``DummyVecEnv`` of ``PAM-Track-v0`` envs rl-zoo3 made.
-    :raises TypeError: not a ``DummyVecEnv`` of ``PAM-Track-v0`` envs of one set of
+    :param venv: the ``DummyVecEnv`` of ``PAM-Track-v0`` (or ``PAM-Joint-v0``: then a
+        :class:`NativeJointVecEnv`) envs rl-zoo3 made.
+    :raises TypeError: not a ``DummyVecEnv`` of envs of one of those ids, of one set of
         arguments.
     """
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from pam_gym.registration import ENV_ID
-
     if not isinstance(venv, DummyVecEnv):
         raise TypeError(f"native_vec_env wraps rl-zoo3's DummyVecEnv, not "
                         f"{type(venv).__name__}; use rl-zoo3's default --vec-env dummy")
     specs = [env.unwrapped.spec for env in venv.envs]
-    if any(spec is None or spec.id != ENV_ID for spec in specs):
-        raise TypeError(f"native_vec_env replaces {ENV_ID} envs only; these are "
-                        f"{sorted({getattr(s, 'id', None) for s in specs}, key=str)}")
+    ids = {getattr(spec, "id", None) for spec in specs}
+    if len(ids) != 1 or next(iter(ids)) not in NATIVE_VEC_ENVS:
+        raise TypeError(f"native_vec_env replaces {' or '.join(NATIVE_VEC_ENVS)} envs "
+                        f"(all of one id) only; these are {sorted(ids, key=str)}")
     kwargs = dict(specs[0].kwargs)
     if any(spec.kwargs != kwargs for spec in specs):
         raise TypeError("native_vec_env needs every env made with the same arguments")
@@ -425,7 +529,7 @@ def native_vec_env(venv: VecEnv) -> VecEnv:
     if writer is not None:
         folder = Path(writer.file_handler.name).parent
     venv.close()
-    native = NativeVecEnv(venv.num_envs, **kwargs)
+    native = NATIVE_VEC_ENVS[specs[0].id](venv.num_envs, **kwargs)
     if all(s is not None for s in seeds):
         native._seeds = seeds
     return VecMonitor(native, filename=None if folder is None else str(folder / "native"))
