@@ -54,7 +54,9 @@ A rig that left its batch is run again alone through ``run_episode`` once the ba
 done (the scalar path decides its outcome and message, exactly). This costs the scalar
 path's time for those rigs only; none of the 3015 cases of the robustness study in
 ``docs/robustness/`` needs it. A controller that is not batched runs every rig through
-``run_episode``, one after the other (a controller instance is reset for each).
+``run_episode``, one after the other (a controller instance is reset for each), and so
+do the rigs on PAM-Joint-v0 (a :class:`pam_gym.eval.joint_runner.JointPlant`: the
+joint's runs are scalar, :func:`pam_gym.eval.joint_runner.run_joint_episode`).
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ from numba import njit
 from pam_gym.controllers.base import NonFiniteCommandError, is_batched
 from pam_gym.eval import rollout
 from pam_gym.eval.experiments import Experiment
+from pam_gym.eval.joint_runner import JointPlant
 from pam_gym.eval.rollout import has_compiled_step
 from pam_gym.eval.runner import (
     EpisodeTerminatedError,
@@ -81,6 +84,7 @@ from pam_gym.eval.runner import (
     run_episode,
     terminated_message,
 )
+from pam_gym.joint_lab import JointLabConfig
 from pam_gym.lab import LabConfig
 from pam_gym.observation import OBS_SCALES, OBS_X_MEAS
 from pam_gym.params import PAMParams
@@ -110,14 +114,15 @@ class Rig:
 
     :param experiment: the experiment
     :param seed: the ``env.reset`` seed, an integer in [0, 2**63)
-    :param params: the plant
-    :param lab: the rig around it
+    :param params: the plant; a :class:`pam_gym.eval.joint_runner.JointPlant` runs on
+        PAM-Joint-v0 (through ``run_episode``, module docs)
+    :param lab: the rig around it (a ``JointLabConfig`` on the joint)
     """
 
     experiment: Experiment
     seed: int
-    params: PAMParams
-    lab: LabConfig
+    params: PAMParams | JointPlant
+    lab: LabConfig | JointLabConfig
 
 
 @dataclass(frozen=True)
@@ -256,6 +261,11 @@ def _plan(jobs: Sequence[Job], size: int, hz: float) -> _Plan:
     lanes: list[_Lane] = []
     for j, job in enumerate(jobs):
         if not job.rigs:
+            continue
+        if any(isinstance(rig.params, JointPlant) for rig in job.rigs):
+            alone = [(j, r) for r in range(len(job.rigs))]  # the joint: scalar runs
+            plan.alone += alone
+            plan.uncounted.update(alone)
             continue
         try:
             probe = make_controller(job.controller, job.overrides)

@@ -26,18 +26,21 @@ from dataclasses import dataclass
 from typing import Any
 
 from pam_gym.errors import SimulationError
+from pam_gym.eval.envs import env_of, quantities, quantity_values
 from pam_gym.eval.experiments import get_experiment
 from pam_gym.eval.runner import EpisodeTerminatedError, Trace, run_episode
-from pam_gym.eval.suite import METRIC_COLUMNS, _one_line, score
+from pam_gym.eval.suite import METRIC_COLUMNS, _one_line, metric_columns, score
 from pam_gym.lab import LabConfig
 from pam_gym.params import PAMParams
-from pam_gym.quantities import QUANTITIES, quantity_values
+from pam_gym.quantities import QUANTITIES
+from pam_gym.registration import ENV_ID
 
 __all__ = [
     "CASE_COLUMNS",
     "Case",
     "NOMINAL_POINT",
     "STATUSES",
+    "case_columns",
     "primary_metric",
     "registered_name",
     "run_case",
@@ -58,7 +61,15 @@ CASE_COLUMNS: tuple[str, ...] = (
     + tuple(QUANTITIES)
 )
 """Columns of a case's row and of ``cases.csv`` (``wall_s`` is the only one that varies
-between identical runs)."""
+between identical runs); a study on PAM-Joint-v0 has :func:`case_columns` instead."""
+
+
+def case_columns(env: str = ENV_ID) -> tuple[str, ...]:
+    """Columns of a case's row on ``env``: :data:`CASE_COLUMNS` on the rig; on the joint
+    its metrics (:data:`pam_gym.eval.suite.JOINT_METRIC_COLUMNS`) and quantities
+    (:data:`pam_gym.eval.joint_quantities.JOINT_QUANTITIES`)."""
+    return (CASE_COLUMNS[:5] + metric_columns(env) + ("sim_time_s", "wall_s", "noise_seed")
+            + tuple(quantities(env)))
 
 
 @dataclass(frozen=True)
@@ -70,8 +81,9 @@ class Case:
     :param experiment: experiment id
     :param point: the plant's index in its study: a Monte Carlo sample (or
         :data:`NOMINAL_POINT`) or a sweep's grid index
-    :param params: the plant
-    :param lab: the rig
+    :param params: the plant (a :class:`pam_gym.eval.joint_runner.JointPlant`: the case
+        runs on PAM-Joint-v0)
+    :param lab: the rig (a ``JointLabConfig`` on the joint)
     :param noise_seed: ``env.reset`` seed (sensor noise)
     :param control_hz: control rate, Hz
     :param overrides: keyword overrides for ``controllers.make``, as sorted pairs
@@ -209,7 +221,7 @@ def _scored(case: Case, outcome: Trace | Exception) -> dict[str, Any]:
     """A case's row (but ``wall_s``) from its trace or its failure."""
     row: dict[str, Any] = {"controller": case.controller, "experiment": case.experiment,
                            "point": int(case.point), "status": "ok", "error": ""}
-    row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
+    row.update(dict.fromkeys(metric_columns(env_of(case.params)), math.nan))
     row["sim_time_s"] = math.nan
     if isinstance(outcome, Exception):
         row["status"], row["error"] = _status(outcome), _one_line(outcome)

@@ -13,12 +13,23 @@
     pam-eval --controller pismc smc pid --robustness 200 --out study/   # Monte Carlo
     pam-eval --controller pismc --sweep payload_kg=0.45:3.0:12 --out sweep/
     pam-eval ... --workers 2 | --executor ray [--address ...]
+    pam-eval --env PAM-Joint-v0 --controller pismc pid --seeds 3 --out joint/
+    pam-eval --env PAM-Joint-v0 --controller pismc pid --sweep m=0.1:0.6:6 --out sweep_m/
 
 Prints the comparison with Table 4 (and the step response) on stdout, the wall time and
 the real-time factor; a progress bar and one-line warnings go to stderr. ``--out DIR``
 writes ``results.csv``, ``report.md`` and PNG figures. ``--robustness`` and ``--sweep``
 run a robustness study instead (:mod:`pam_gym.eval.robustness`, flags in
 :mod:`pam_gym.eval.robustness_cli`).
+
+``--env PAM-Joint-v0`` scores the antagonistic joint instead of the linear rig (default
+``PAM-Track-v0``): the controller names map onto the joint's through one table
+(:data:`pam_gym.eval.envs.JOINT_CONTROLLERS`: ``pismc`` runs ``pismc_joint``, ``ppo``
+the family ``ppo_joint``, ...), the errors are cable at the pulley in mm and angles in
+degrees (:func:`pam_gym.eval.suite.score_joint`), and the studies sample and sweep the
+joint (:mod:`pam_gym.eval.joint_quantities`). A joint controller on the rig, a name
+whose joint controller this install does not have, and the rig's options on the joint
+(``--fidelity rig``, ``--gains`` files of the rig's controllers) exit 2 saying why.
 
 Everything is checked before anything runs (:func:`check_arguments`): names, each
 given once (an option, a controller, an experiment), the plant preset, the seeds (from 0
@@ -69,9 +80,16 @@ MAX_SEEDS = 10_000
 
 def _parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Evaluate PAM controllers on the paper's five "
-                "experiments (Table 4) in the PAM-Track-v0 simulator.",
+                "experiments (Table 4) in the PAM-Track-v0 simulator (or on the "
+                "PAM-Joint-v0 joint: --env).",
                 epilog="exit status: 0 all runs succeeded, 1 some runs failed (reported, "
                 "the rest written), 2 bad arguments (nothing run), 130 interrupted")
+    from pam_gym.eval.envs import EVAL_ENVS, JOINT_CONTROLLERS
+
+    p.add_argument("--env", choices=EVAL_ENVS, default=EVAL_ENVS[0],
+                   help=f"the env to score on (default {EVAL_ENVS[0]}); on {EVAL_ENVS[1]} "
+                   f"the names {', '.join(JOINT_CONTROLLERS)} run the joint's controllers "
+                   "(errors in mm of cable at the pulley and in degrees)")
     p.add_argument("--controller", "-c", nargs="+", metavar="NAME",
                    help="controller name(s), see --list")
     p.add_argument("--experiments", "-e", nargs="+", metavar="ID",
@@ -115,17 +133,29 @@ def _available_controllers() -> list[str]:
     return controllers.available()
 
 
-def _print_list() -> None:
+def _print_list(env: str) -> None:
     from pam_gym.baselines.families import FAMILIES
+    from pam_gym.eval.envs import JOINT_CONTROLLERS, is_joint_controller
     from pam_gym.eval.experiments import EXPERIMENTS
     from pam_gym.eval.paper import TABLE4
     from pam_gym.extras import install_command, is_installed
+    from pam_gym.registration import ENV_ID
 
     rl_missing = not is_installed("rl")
-    print("controllers:")
-    for name in _available_controllers():
-        needs = f"  (needs {install_command('rl')})" if rl_missing and name in FAMILIES else ""
-        print(f"  {name}{needs}")
+    known = _available_controllers()
+    if env == ENV_ID:
+        print("controllers:")
+        for name in known:
+            if is_joint_controller(name):
+                continue
+            needs = (f"  (needs {install_command('rl')})" if rl_missing and name in FAMILIES
+                     else "")
+            print(f"  {name}{needs}")
+    else:
+        print(f"controllers on {env} (name -> the joint's controller):")
+        for name, target in JOINT_CONTROLLERS.items():
+            state = "" if target in known else "  (not in this install yet)"
+            print(f"  {name:<6} -> {target}{state}")
     print("experiments (Table 4 order):")
     for e in EXPERIMENTS.values():
         paper = TABLE4[e.id]
@@ -148,22 +178,68 @@ def _twice(flag: str, values: Sequence[str], what: str) -> None:
 
 
 def _check_names(args: argparse.Namespace) -> None:
-    """Controllers and experiments: known, each once."""
+    """Controllers and experiments: known, each once; the controllers are the env's
+    (on PAM-Joint-v0 ``args.controller`` becomes the joint's names,
+    :func:`pam_gym.eval.envs.resolve_controllers`)."""
+    from pam_gym.eval.envs import resolve_controllers
     from pam_gym.eval.experiments import EXPERIMENT_IDS
+    from pam_gym.registration import ENV_ID
 
     if not args.controller:
         _fail("no controller given: pass --controller NAME (see --list)")
     known = _available_controllers()
-    unknown = [c for c in args.controller if c not in known and "@" not in c]
-    if unknown:
-        _fail(f"unknown controller {', '.join(map(repr, unknown))}; valid: {', '.join(known)}")
+    if args.env == ENV_ID:
+        unknown = [c for c in args.controller if c not in known and "@" not in c]
+        if unknown:
+            _fail(f"unknown controller {', '.join(map(repr, unknown))}; valid: "
+                  f"{', '.join(known)}")
     _twice("--controller", args.controller, "controller")
+    try:
+        resolved = resolve_controllers(args.controller, args.env, known)
+    except ValueError as err:
+        _fail(f"--controller: {err}")
+    twice = [v for i, v in enumerate(resolved) if v in resolved[:i]]
+    if twice:
+        given = [g for g, r in zip(args.controller, resolved, strict=True) if r == twice[0]]
+        _fail(f"--controller {' '.join(given)}: both run {twice[0]!r} on {args.env}; list "
+              "it once")
+    args.controller = resolved
     if args.experiments:
         bad = [e for e in args.experiments if e not in EXPERIMENT_IDS]
         if bad:
             _fail(f"unknown experiment {', '.join(map(repr, bad))}; valid: "
                   f"{', '.join(EXPERIMENT_IDS)}")
         _twice("--experiments", args.experiments, "experiment")
+
+
+def _check_env_options(args: argparse.Namespace) -> None:
+    """The options of one env only (exit 2 with the reason and the fix): on PAM-Joint-v0
+    ``--fidelity rig`` and ``--gains`` files of the rig's controllers; the plant
+    (``--params``) must be one the env takes."""
+    from pam_gym.eval.envs import is_joint_controller, resolve_plant
+    from pam_gym.registration import ENV_ID
+
+    if args.env != ENV_ID:
+        if args.fidelity == "rig":
+            _fail(f"--fidelity rig is the linear rig's tier (hysteresis, line, heat "
+                  f"transfer); {args.env} has lab and ideal: pass --fidelity lab or ideal, "
+                  f"or --env {ENV_ID}")
+        if args.gains:
+            from pam_gym.eval.gains import read_gains
+
+            for spec in args.gains:
+                try:
+                    name = read_gains(spec).controller
+                except ValueError as err:
+                    _fail(err)
+                if not is_joint_controller(name):
+                    _fail(f"--gains {spec}: the file is for the linear rig's {name!r}, "
+                          f"whose gains do not carry over to {args.env} (the joint's laws "
+                          f"have their own); drop --gains, or pass --env {ENV_ID}")
+    try:
+        resolve_plant(args.env, args.params)
+    except (ValueError, TypeError) as err:
+        _fail(f"--params {args.params}: {' '.join(str(err).split())}")
 
 
 @dataclass(frozen=True)
@@ -195,11 +271,12 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
     """
     args = _parser().parse_args(list(argv))
     if args.list:
-        _print_list()
+        _print_list(args.env)
         return None
     from pam_gym.eval import robustness_cli
 
     _check_names(args)
+    _check_env_options(args)
     if robustness_cli.is_study(args):
         try:
             plan = robustness_cli.check(args)
@@ -217,12 +294,6 @@ def check_arguments(argv: Sequence[str]) -> Checked | None:
         _fail(f"--seed-start {args.seed_start} --seeds {args.seeds}: the last seed, "
               f"{args.seed_start + args.seeds - 1}, is above 2^63 - 1; pass --seed-start "
               f"<= {INT_MAX - args.seeds + 1}")
-    from pam_gym.params import resolve_params
-
-    try:
-        resolve_params(args.params)
-    except (ValueError, TypeError) as err:
-        _fail(f"--params {args.params}: {err}")
     overrides = model_overrides(args, PROG)
     if args.gains:
         from pam_gym.eval.gains import gains_overrides
@@ -301,7 +372,7 @@ def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
     stage.where = "while starting; nothing was written"
     from tqdm.auto import tqdm
 
-    from pam_gym.eval.report import comparison_table, step_table, write_outputs
+    from pam_gym.eval.report import angle_table, comparison_table, step_table, write_outputs
     from pam_gym.eval.suite import run_suite
 
     def warn(message: str) -> None:
@@ -313,20 +384,26 @@ def _evaluate(checked: Checked, argv: list[str], stage: _Stage) -> int:
         seed_start=args.seed_start,
         fidelity=args.fidelity, params=args.params,
         controller_overrides=checked.overrides, keep_traces=bool(checked.out and args.plots),
-        progress=args.progress, on_failure=warn,
+        progress=args.progress, on_failure=warn, env=args.env,
     )
     stage.where = ("before the results were written; rerun the command" if checked.out
                    else "")
     frame = result.frame
     seeds = result.settings["seeds"]
-    print(f"PAM-Track-v0, {args.fidelity} fidelity, {args.params} plant, "
+    print(f"{args.env}, {args.fidelity} fidelity, {args.params} plant, "
           f"seed{'s' if len(seeds) > 1 else ''} {seeds[0]}"
           + (f"..{seeds[-1]}" if len(seeds) > 1 else "")
           + ("; mean +- sample std over seeds" if len(seeds) > 1 else ""))
     print()
-    print("Max and steady-state (S.S.) tracking error, mm; ratio = controller / paper "
-          "(Table 4)")
+    cable = "" if args.env == "PAM-Track-v0" else " of cable at the pulley"
+    print(f"Max and steady-state (S.S.) tracking error, mm{cable}; ratio = controller / "
+          "paper (Table 4)")
     print(comparison_table(frame))
+    angles = angle_table(frame)
+    if angles:
+        print()
+        print("The same as angles, deg")
+        print(angles)
     st = step_table(frame)
     if st:
         print()

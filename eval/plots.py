@@ -1,9 +1,10 @@
 """Figures like the paper's Figures 3-8, from recorded traces (matplotlib, Agg backend).
 
 - :func:`plot_experiment`: reference and TRUE position above, tracking error below (mm
-  against s), every controller overlaid; the step gets a third, zoomed error panel
-  (Figure 7). The scoring windows are shaded and the paper's Table 4 figure is drawn as
-  dotted +- lines on the error.
+  against s; on the joint the angle in deg above and the error as cable at the pulley in
+  mm, each with the other unit on the right), every controller overlaid; the step gets
+  a third, zoomed error panel (Figure 7). The scoring windows are shaded and the paper's
+  Table 4 figure is drawn as dotted +- lines on the error.
 - :func:`plot_phase_plane`: the step's error against error rate after the step (Figure 8).
 - :func:`save_all`: all of them as PNGs into a folder.
 """
@@ -11,8 +12,10 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -22,6 +25,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from pam_gym.eval.experiments import Experiment, get_experiment  # noqa: E402
+from pam_gym.eval.joint_runner import JointTrace  # noqa: E402
 from pam_gym.eval.metrics import SETTLING_BAND_M, window_mask  # noqa: E402
 from pam_gym.eval.paper import TABLE4  # noqa: E402
 from pam_gym.eval.runner import Trace  # noqa: E402
@@ -55,18 +59,58 @@ def _paper_lines(ax, value_mm: float, label: str) -> None:
                    label=label if sign == 1 else None)
 
 
-def _symlog_if_spread(ax, peaks_mm: Sequence[float], paper_mm: float) -> None:
+def _symlog_if_spread(ax, peaks_mm: Sequence[float], paper_mm: float,
+                      label: str = "error $x - x_D$ (mm)") -> None:
     """A symmetric-log error axis when the controllers' errors differ by more than
     :data:`_SYMLOG_SPREAD`, so that a good controller stays visible beside a bad one."""
     good = min(peaks_mm)
     if good > 0.0 and max(peaks_mm) / good > _SYMLOG_SPREAD:
         ax.set_yscale("symlog", linthresh=max(paper_mm, good, 0.05), linscale=1.5)
-        ax.set_ylabel("error $x - x_D$ (mm, symlog)")
+        ax.set_ylabel(label.replace("(mm)", "(mm, symlog)"))
 
 
-def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
+@dataclass(frozen=True)
+class _Axes:
+    """What the panels show of a trace: the rig's contraction, or the joint's angle."""
+
+    position: Callable[[Any], np.ndarray]  # top panel, display units
+    reference: Callable[[Any], np.ndarray]
+    position_label: str
+    reference_label: str
+    error_label: str
+    r_m: float | None = None  # the joint's pulley: the second axis, mm <-> deg
+
+
+def _axes(trace: Trace | JointTrace) -> _Axes:
+    if isinstance(trace, JointTrace):
+        return _Axes(lambda tr: np.degrees(tr.theta), lambda tr: np.degrees(tr.theta_ref),
+                     "angle $\\theta$ (deg)", "reference $\\theta_D$",
+                     "error $r(\\theta - \\theta_D)$ (mm)", trace.r_m)
+    return _Axes(lambda tr: tr.x * _MM, lambda tr: tr.x_ref * _MM, "contraction $x$ (mm)",
+                 "reference $x_D$", "error $x - x_D$ (mm)")
+
+
+def _second_axis(ax, r_m: float | None, deg_of_mm: bool) -> None:
+    """The joint's other unit on the right: deg beside mm (error), mm of cable beside
+    deg (angle)."""
+    if r_m is None:
+        return
+    per_mm = math.degrees(1e-3 / r_m)  # deg per mm of cable
+    if deg_of_mm:
+        ax.secondary_yaxis("right", functions=(lambda v: v * per_mm, lambda v: v / per_mm)
+                           ).set_ylabel("deg")
+    else:
+        ax.secondary_yaxis("right", functions=(lambda v: v / per_mm, lambda v: v * per_mm)
+                           ).set_ylabel("cable $r\\theta$ (mm)")
+
+
+def plot_experiment(traces: Sequence[Trace | JointTrace], experiment: str | Experiment,
                     subtitle: str = "") -> Figure:
     """Reference vs measured (true) position with the error beneath, all controllers.
+
+    A joint's traces (:class:`~pam_gym.eval.joint_runner.JointTrace`) show the angle in
+    degrees (cable at the pulley in mm on the right) and the error as cable at the
+    pulley in mm (degrees on the right).
 
     :param traces: one trace per controller, all of this experiment
     :param experiment: the experiment id
@@ -82,18 +126,21 @@ def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
     ax_x, ax_e = axes[0], axes[1]
     t_end = max(float(tr.t[-1]) for tr in traces)
     ref = traces[0]
-    ax_x.plot(ref.t, ref.x_ref * _MM, color="k", lw=2.4, alpha=0.35, label="reference $x_D$")
+    kind = _axes(ref)
+    ax_x.plot(ref.t, kind.reference(ref), color="k", lw=2.4, alpha=0.35,
+              label=kind.reference_label)
     colors = _colors(len(traces))
     for tr, c in zip(traces, colors, strict=True):
-        ax_x.plot(tr.t, tr.x * _MM, color=c, lw=1.0, label=tr.controller)
+        ax_x.plot(tr.t, kind.position(tr), color=c, lw=1.0, label=tr.controller)
         ax_e.plot(tr.t, tr.error * _MM, color=c, lw=0.9)
     paper = TABLE4.get(exp.id)
     _shade(ax_e, exp, t_end)
     if paper is not None and paper.max_error_mm is not None:
         _paper_lines(ax_e, paper.max_error_mm, f"paper max error $\\pm${paper.max_error_mm:g} mm")
     ax_e.axhline(0.0, color="0.5", lw=0.6)
-    ax_x.set_ylabel("contraction $x$ (mm)")
-    ax_e.set_ylabel("error $x - x_D$ (mm)")
+    ax_x.set_ylabel(kind.position_label)
+    ax_e.set_ylabel(kind.error_label)
+    _second_axis(ax_x, kind.r_m, deg_of_mm=False)
     title = f"Fig. {exp.figure}: {exp.title}" + (f"  ({subtitle})" if subtitle else "")
     fig.suptitle(title, fontsize=11)
     ax_x.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(len(traces) + 1, 5),
@@ -118,6 +165,7 @@ def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
                          f"paper S.S. error $\\pm${paper.ss_error_mm:g} mm")
         ax_z.set_ylim(-_ZOOM_MM, _ZOOM_MM)
         ax_z.set_ylabel("error, zoomed (mm)")
+        _second_axis(ax_z, kind.r_m, deg_of_mm=True)
         ax_z.legend(loc="lower right", fontsize=7, ncol=3)
     else:
         win = [tr.error[window_mask(tr.t, exp.rmse_from_s)] for tr in traces]
@@ -126,7 +174,8 @@ def plot_experiment(traces: Sequence[Trace], experiment: str | Experiment,
         lim = 1.25 * max(*peaks, paper_mm, 0.05)
         if math.isfinite(lim):
             ax_e.set_ylim(-lim, lim)  # the start-up transient may go off the scale
-            _symlog_if_spread(ax_e, peaks, paper_mm)
+            _symlog_if_spread(ax_e, peaks, paper_mm, kind.error_label)
+    _second_axis(ax_e, kind.r_m, deg_of_mm=True)
     if ax_e.get_legend_handles_labels()[0]:
         ax_e.legend(loc="lower right", fontsize=7, ncol=2)
     for ax in axes:
@@ -167,8 +216,9 @@ def plot_phase_plane(traces: Sequence[Trace], experiment: str | Experiment = "st
             label=f"slope $-\\lambda$ = -{_SLOPE_LAMBDA:g} 1/s")
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.axvline(0.0, color="0.5", lw=0.6)
-    ax.set_xlabel("error $e = x - x_D$ (mm)")
-    ax.set_ylabel("error rate $de/dt$ (mm/s)")
+    cable = " at the pulley" if traces and isinstance(traces[0], JointTrace) else ""
+    ax.set_xlabel(f"error $e = x - x_D$ (mm{cable})")
+    ax.set_ylabel(f"error rate $de/dt$ (mm/s{cable})")
     title = "Fig. 8: phase plane of the step response (o: at the step)"
     ax.set_title(title + (f"\n({subtitle})" if subtitle else ""), fontsize=10)
     ax.grid(True, lw=0.4, alpha=0.6)

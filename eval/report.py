@@ -18,9 +18,17 @@ import pandas as pd
 
 from pam_gym.eval.experiments import EXPERIMENTS
 from pam_gym.eval.paper import LITERATURE, PAPER_STEP, TABLE4
-from pam_gym.eval.suite import METRIC_COLUMNS, SuiteResult, _one_line, summarize
+from pam_gym.eval.suite import (
+    DEGREE_COLUMNS,
+    SuiteResult,
+    _metrics_of,
+    _one_line,
+    summarize,
+)
+from pam_gym.registration import ENV_ID
 
 __all__ = [
+    "angle_table",
     "comparison_table",
     "format_table",
     "headline_table",
@@ -39,6 +47,10 @@ _UNITS = {
     "mean_abs_voltage_v": "mean abs(u) (V)",
     "valve_reversals_per_s": "reversals (1/s)",
     "air_used_g": "air (g)",
+    "max_error_deg": "max error (deg)",
+    "ss_error_deg": "S.S. error (deg)",
+    "rmse_deg": "RMSE (deg)",
+    "overshoot_deg": "overshoot (deg)",
 }
 
 
@@ -114,6 +126,24 @@ def comparison_table(frame: pd.DataFrame, markdown: bool = False) -> str:
     return format_table(header, rows, markdown)
 
 
+def angle_table(frame: pd.DataFrame, markdown: bool = False) -> str | None:
+    """The joint's Table 4 figures as angles: one row per experiment, each controller's
+    max and steady-state error in degrees (:data:`pam_gym.eval.suite.DEGREE_COLUMNS`);
+    None for a frame without them (the rig's)."""
+    if DEGREE_COLUMNS["max_error_mm"] not in frame:
+        return None
+    idx = _index(summarize(frame))
+    ctrls = list(dict.fromkeys(frame["controller"]))
+    pm = "±" if markdown else "+-"
+    header = (["experiment"] + [f"{c} max" for c in ctrls] + [f"{c} S.S." for c in ctrls])
+    rows = []
+    for e in dict.fromkeys(frame["experiment"]):
+        rows.append([e] + [_cell(idx.get((c, e)), m, pm) for m in ("max_error_deg",
+                                                                   "ss_error_deg")
+                           for c in ctrls])
+    return format_table(header, rows, markdown)
+
+
 def headline_table(frame: pd.DataFrame, markdown: bool = False) -> str:
     """Table 4 transposed: one row per controller (the paper's first), one column per
     Table 4 figure (mm, mean over seeds) plus the step's overshoot, for the experiments
@@ -158,12 +188,13 @@ def step_table(frame: pd.DataFrame, markdown: bool = False) -> str | None:
 def metrics_table(frame: pd.DataFrame, markdown: bool = True) -> str:
     """Every metric, one row per controller x experiment (mean over seeds +- std)."""
     pm = "±" if markdown else "+-"
-    header = ["controller", "experiment"] + [_UNITS[m] for m in METRIC_COLUMNS]
+    names = _metrics_of(frame)
+    header = ["controller", "experiment"] + [_UNITS[m] for m in names]
     rows = []
     for _, r in summarize(frame).iterrows():
         rows.append([r["controller"], r["experiment"]]
                     + [_cell(r, m, pm, 2 if m == "valve_reversals_per_s" else 3)
-                       for m in METRIC_COLUMNS])
+                       for m in names])
     return format_table(header, rows, markdown)
 
 
@@ -173,6 +204,7 @@ def _settings_rows(result: SuiteResult, command: str | None) -> list[list[str]]:
     import pam_gym
 
     rows = [
+        *([["env", str(s["env"])]] if s.get("env", ENV_ID) != ENV_ID else []),
         ["controllers", ", ".join(s.get("controllers", []))],
         ["experiments", ", ".join(s.get("experiments", []))],
         ["seeds", (f"{seeds[0]}..{seeds[-1]} ({len(seeds)})" if len(seeds) > 1
@@ -202,6 +234,7 @@ def report_markdown(result: SuiteResult, command: str | None = None,
     """The Markdown report: settings, the Table 4 comparison, the step response, every
     metric, the literature figures, failures, figures and definitions."""
     frame = result.frame
+    joint = result.settings.get("env", ENV_ID) != ENV_ID
     parts = ["# pam-eval report", "",
              format_table(["setting", "value"], _settings_rows(result, command), True), "",
              "## Comparison with the paper (Table 4)", "",
@@ -211,6 +244,11 @@ def report_markdown(result: SuiteResult, command: str | None = None,
              "## Headline: one row per controller", "",
              "The Table 4 figures in mm (mean over seeds ± sample standard deviation), and "
              "the step's overshoot.", "", headline_table(frame, markdown=True), ""]
+    angles = angle_table(frame, markdown=True)
+    if angles:
+        parts += ["## The same figures as angles (deg)", "",
+                  "Max and steady-state error of the true joint angle, degrees (the mm "
+                  "above are cable at the pulley, r (theta - theta_D)).", "", angles, ""]
     st = step_table(frame, markdown=True)
     if st:
         parts += ["## Step response", "", "The paper: \"no overshoot yet the actuator "
@@ -227,11 +265,13 @@ def report_markdown(result: SuiteResult, command: str | None = None,
         parts += ["## Failures", "",
                   format_table(["controller", "experiment", "seed", "error"], rows, True), ""]
     if images:
-        parts += ["## Figures", "", "First seed of each run; error = true contraction "
-                  "minus reference. Shaded: the scoring windows."]
+        what = ("true angle minus reference, as cable at the pulley (mm) and in degrees"
+                if joint else "true contraction minus reference")
+        parts += ["## Figures", "", f"First seed of each run; error = {what}. Shaded: the "
+                  "scoring windows."]
         parts += [f"\n![{Path(p).stem}]({Path(p).name})" for p in images]
         parts.append("")
-    parts += ["## Definitions", "", _DEFINITIONS]
+    parts += ["## Definitions", "", (_JOINT_DEFINITIONS if joint else "") + _DEFINITIONS]
     return "\n".join(parts) + "\n"
 
 
@@ -249,6 +289,16 @@ _DEFINITIONS = """\
 - Air: supply air drawn, g: the filling mass flow (pam_gym.valve.mass_flow, eqs 7-13)
   through the valve's actual (lagged) spool opening at the chamber pressure, sampled
   every control period and integrated by the trapezoid rule; venting is not counted.
+"""
+
+
+_JOINT_DEFINITIONS = """\
+- PAM-Joint-v0 (docs/joint_evaluation.md): the paper's references mapped onto the angle,
+  theta_D = (x_D - x0) / r. Every mm below is cable at the pulley: x = x0 + r theta is
+  muscle 1's contraction, so e = r (theta - theta_D) and x_D is the paper's; r is the
+  task's pulley (20 mm by default). The `_deg` figures are the same as angles. Both
+  valves count: mean abs(u) over both valves' commands, their reversals added, both
+  muscles' air added.
 """
 
 
@@ -275,8 +325,10 @@ def write_outputs(result: SuiteResult, out_dir: str | Path, plots: bool = True,
         s = result.settings
         seeds = s.get("seeds") or [0]
         try:
-            images = save_all(result.traces, out, f"{s.get('fidelity')} fidelity, "
-                              f"{s.get('params')} plant, seed {seeds[0]}")
+            env = s.get("env", ENV_ID)
+            images = save_all(result.traces, out, ("" if env == ENV_ID else f"{env}, ")
+                              + f"{s.get('fidelity')} fidelity, {s.get('params')} plant, "
+                              f"seed {seeds[0]}")
         except Exception as err:  # noqa: BLE001  (the numbers matter more than a plot)
             msg = f"plotting failed, report written without figures: {_one_line(err)}"
             (on_failure or (lambda m: warnings.warn(m, RuntimeWarning, stacklevel=3)))(msg)

@@ -63,7 +63,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pam_gym.eval.cases import CASE_COLUMNS, Case, run_cases
+from pam_gym.eval.cases import Case, run_cases
 from pam_gym.eval.folder_owner import own_folder
 from pam_gym.eval.studies import Study
 from pam_gym.eval.study_folder import CASES_FILE, append_case, open_study_folder
@@ -77,7 +77,7 @@ class StudyResult:
 
     :param study: the study
     :param frame: the finished cases of the study, columns
-        :data:`pam_gym.eval.cases.CASE_COLUMNS`, sorted
+        :attr:`pam_gym.eval.studies.Study.case_columns`, sorted
     :param out: the study's folder
     :param n_total: cases the study has
     :param n_computed: cases computed by this run
@@ -122,7 +122,7 @@ class StudyResult:
 
 
 def _sorted_frame(rows: Sequence[Mapping[str, Any]], study: Study) -> pd.DataFrame:
-    frame = pd.DataFrame(list(rows), columns=list(CASE_COLUMNS))
+    frame = pd.DataFrame(list(rows), columns=list(study.case_columns))
     if frame.empty:
         return frame
     c_rank = {c: i for i, c in enumerate(study.controllers)}
@@ -221,7 +221,8 @@ def _run(study: Study, out: Path, ex: Any, max_cases: int | None, progress: bool
     n_todo = study.n_cases - len(keep)
     if max_cases is not None:
         n_todo = min(n_todo, max_cases)
-    result = StudyResult(study, pd.DataFrame(columns=list(CASE_COLUMNS)), out, study.n_cases,
+    result = StudyResult(study, pd.DataFrame(columns=list(study.case_columns)), out,
+                         study.n_cases,
                          n_reused=len(rows), n_retried=len(failed), executor=ex.describe())
     if on_info is not None:
         on_info(f"{study.describe()}: {study.n_cases} cases into {out}/ ({ex.describe()})")

@@ -12,11 +12,13 @@
 whether the parsed arguments ask for a study, :func:`check` checks every argument of one
 (nothing runs, nothing is written but the ``--out`` folder) and :func:`run` runs it. It
 uses pam-eval's ``--controller``, ``--experiments``, ``--fidelity``, ``--params``,
-``--model``, ``--out`` (required: the cases are written there as they finish, and a
-rerun of the same command resumes), ``--plots`` and ``--progress``. A policy family
-with shipped training seeds (``--controller ppo_rig``) runs as its seeds, ``ppo_rig@0``
-... (:func:`pam_gym.eval.studies.expand_seeds`), as in a plain pam-eval; ``ppo_rig@3``
-runs one, and the report pools each family's seeds.
+``--model``, ``--env`` (a study of PAM-Joint-v0 samples the joint's randomisation and
+sweeps its quantities: :mod:`pam_gym.eval.joint_quantities`), ``--out`` (required: the
+cases are written there as they finish, and a rerun of the same command resumes),
+``--plots`` and ``--progress``. A policy family with shipped training seeds
+(``--controller ppo_rig``) runs as its seeds, ``ppo_rig@0`` ...
+(:func:`pam_gym.eval.studies.expand_seeds`), as in a plain pam-eval; ``ppo_rig@3`` runs
+one, and the report pools each family's seeds.
 
 The study flags are read as text and checked by :func:`check`, so a parser without
 pam-eval's types gives the same one-line errors: ``--study-seed`` a seed (an integer
@@ -61,6 +63,7 @@ _STUDY_ONLY = {"study_seed": "--study-seed", "workers": "--workers",
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the study flags (``--robustness``, ``--sweep``, ``--study-seed``, ``--workers``,
     ``--executor``, ``--address``, ``--max-cases``) to pam-eval's parser."""
+    from pam_gym.eval.joint_quantities import JOINT_QUANTITIES
     from pam_gym.quantities import QUANTITIES
 
     g = parser.add_argument_group(
@@ -70,7 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="Monte Carlo over N sampled plants (plus the nominal one)")
     g.add_argument("--sweep", metavar="NAME=LO:HI:N",
                    help="sweep one quantity over N points from LO to HI (in the unit "
-                   f"of its name), the rest nominal; NAME: {', '.join(QUANTITIES)}")
+                   f"of its name), the rest nominal; NAME: {', '.join(QUANTITIES)}; with "
+                   f"--env PAM-Joint-v0: {', '.join(JOINT_QUANTITIES)} (SI units, "
+                   "pam_gym.eval.joint_quantities)")
     g.add_argument("--study-seed", metavar="S",
                    help="seed of the study's samples and sensor noise, 0 to 2^63 - 1 "
                    "(default 0)")
@@ -180,10 +185,12 @@ def check(args: argparse.Namespace) -> StudyPlan:
         raise ValueError("--address '': an empty address; pass the Ray cluster's address "
                          "(e.g. auto or ray://host:10001), or drop --address for a local Ray")
     from pam_gym.eval.cases import registered_name
+    from pam_gym.registration import ENV_ID
 
+    env = getattr(args, "env", ENV_ID)
     validate(list(dict.fromkeys(registered_name(c) for c in args.controller)),
              getattr(args, "experiments", None), 1, getattr(args, "fidelity", "lab"),
-             getattr(args, "params", None), 1000.0)
+             getattr(args, "params", None), 1000.0, env)
     if name == "ray":
         from pam_gym.extras import require_extra
 
@@ -203,7 +210,8 @@ def check(args: argparse.Namespace) -> StudyPlan:
     common = {"experiments": getattr(args, "experiments", None),
               "seed": 0 if seed is None else seed,
               "fidelity": getattr(args, "fidelity", "lab"),
-              "params": getattr(args, "params", None), "controller_overrides": overrides}
+              "params": getattr(args, "params", None), "controller_overrides": overrides,
+              "env": env}
     if n is not None:
         study = monte_carlo(labels, n, **common)
     else:

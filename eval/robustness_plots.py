@@ -33,10 +33,10 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from pam_gym.eval.cases import NOMINAL_POINT, Case, primary_metric, trace_case  # noqa: E402
+from pam_gym.eval.envs import quantities  # noqa: E402
 from pam_gym.eval.experiments import get_experiment  # noqa: E402
 from pam_gym.eval.robustness import StudyResult  # noqa: E402
 from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy  # noqa: E402
-from pam_gym.quantities import QUANTITIES  # noqa: E402
 
 __all__ = ["overview_figure", "plot_distributions", "plot_sweep", "plot_worst",
            "save_figures", "worst_cases"]
@@ -110,7 +110,7 @@ def plot_distributions(frame: pd.DataFrame, study: MonteCarloStudy) -> Figure:
 def plot_sweep(frame: pd.DataFrame, study: SweepStudy) -> Figure:
     """Headline error against the swept quantity, one curve per controller."""
     name = study.grid.name
-    quantity = QUANTITIES[name]
+    quantity = quantities(study.env)[name]
     nominal = quantity.of(study.params, study.lab)
     fig, axes = _grid(len(study.experiments))
     colors = _colors(len(study.controllers))

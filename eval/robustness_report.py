@@ -35,12 +35,12 @@ from typing import Any
 import pandas as pd
 
 from pam_gym.eval.cases import NOMINAL_POINT, primary_metric, registered_name
+from pam_gym.eval.envs import quantities
 from pam_gym.eval.report import format_table
 from pam_gym.eval.robustness import StudyResult
-from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy
+from pam_gym.eval.studies import MonteCarloStudy, Study, SweepStudy, distribution_ranges
 from pam_gym.eval.study_summary import sensitivity, summarize
 from pam_gym.eval.suite import _one_line
-from pam_gym.quantities import QUANTITIES
 from pam_gym.randomization import Relative
 
 __all__ = ["family_summary", "report_markdown", "results_table", "summary_frame",
@@ -155,8 +155,9 @@ def _(study: MonteCarloStudy, frame: pd.DataFrame) -> pd.DataFrame:
 
 @summary_frame.register
 def _(study: SweepStudy, frame: pd.DataFrame) -> pd.DataFrame:
+    degrees = [c for c in ("max_error_deg", "ss_error_deg") if c in frame]
     return frame[["controller", "experiment", "point", study.grid.name, "status",
-                  "max_error_mm", "ss_error_mm"]].copy()
+                  "max_error_mm", "ss_error_mm", *degrees]].copy()
 
 
 @singledispatch
@@ -183,10 +184,25 @@ def _(study: SweepStudy, frame: pd.DataFrame) -> str:
             + sweep_table(frame, study))
 
 
+def _nominal(study: MonteCarloStudy, name: str) -> float:
+    """The nominal value of a distribution's quantity ``name`` (the rig's quantities; on
+    the joint, :data:`_JOINT_DRAWN`'s and ``muscle.<rig quantity>``)."""
+    if study.env == "PAM-Track-v0":
+        return quantities(study.env)[name].of(study.params, study.lab)
+    column, factor = _JOINT_DRAWN.get(name, (name.removeprefix("muscle."), 1.0))
+    return quantities(study.env)[column].of(study.params, study.lab) * factor
+
+
+#: A JointRandomization field -> (the joint quantity it draws, factor to the field's unit)
+_JOINT_DRAWN = {"link_mass_kg": ("m", 1.0), "pulley_radius_mm": ("r", 1e3),
+                "joint_damping_n_m_s_per_rad": ("b_j", 1.0),
+                "angle_noise_urad": ("angle_noise_rad", 1e6)}
+
+
 def _distribution_rows(study: MonteCarloStudy) -> list[list[str]]:
     rows = []
-    for name, bounds in study.distribution.ranges().items():
-        nominal = QUANTITIES[name].of(study.params, study.lab)
+    for name, bounds in distribution_ranges(study.distribution).items():
+        nominal = _nominal(study, name)
         if bounds is None:
             text = "nominal (not varied)"
         elif isinstance(bounds, Relative):
@@ -205,15 +221,19 @@ def _sections(study: Study, frame: pd.DataFrame, summary: pd.DataFrame) -> list[
 
 @_sections.register
 def _(study: MonteCarloStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
+    joint = study.env != "PAM-Track-v0"
+    what = ("of cable at the pulley, r (theta - theta_D) (the angles in degrees are in "
+            "`cases.csv`)" if joint else "(true contraction minus reference)")
+    why = "`pam_gym.joint_randomization`" if joint else "`pam_gym.eval.studies`"
     parts = ["## Errors over the sampled plants", "",
-             "Errors in mm (true contraction minus reference). Statistics over the "
+             f"Errors in mm {what}. Statistics over the "
              "cases that finished (`ok`); `failed` counts the others (left the range, "
              "diverged or raised), which the statistics therefore do not see. "
              "`nominal`: the unperturbed plant. `#`: the sample that gave the worst "
              "value (`cases.csv`, column `point`).", "",
              summary_table(summary, markdown=True), "",
              "## The distribution", "",
-             "Every sample draws each quantity independently (`pam_gym.eval.studies` "
+             f"Every sample draws each quantity independently ({why} "
              "says why these ranges). Sample i is the same plant for every controller "
              "and experiment; `xA .. xB`: factors on the nominal value.", "",
              format_table(["quantity", "nominal", "distribution"],
@@ -227,7 +247,7 @@ def _(study: MonteCarloStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> lis
                       "seeds' median on the nominal plant, `#` the sample of the worst "
                       "value (`summary_families.csv` holds the numbers).", "",
                       pooled, ""]
-    sens = sensitivity(frame)
+    sens = sensitivity(frame, quantities=quantities(study.env))
     lines = []
     for (c, e), g in sens.groupby(["controller", "experiment"], sort=False):
         top = g.reindex(g["rho"].abs().sort_values(ascending=False).index).head(3)
@@ -247,8 +267,10 @@ def _(study: MonteCarloStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> lis
 def _(study: SweepStudy, frame: pd.DataFrame, summary: pd.DataFrame) -> list[str]:
     name = study.grid.name
     return [f"## Headline error against {name}", "",
-            f"{QUANTITIES[name].doc}; everything else nominal. Max error (S.S. error for "
-            "the step), mm; a failed case shows how it ended.", "",
+            f"{quantities(study.env)[name].doc}; everything else nominal. Max error (S.S. "
+            "error for the step), mm" + ("" if study.env == "PAM-Track-v0" else
+                                        " of cable at the pulley")
+            + "; a failed case shows how it ended.", "",
             sweep_table(frame, study, markdown=True), ""]
 
 

@@ -170,7 +170,10 @@ def run_episode(
     :param experiment: experiment id (:data:`~pam_gym.eval.experiments.EXPERIMENT_IDS`)
     :param seed: seed for ``env.reset(seed=seed)``
     :param fidelity: ``"lab"`` (default), ``"ideal"`` or a LabConfig
-    :param params: plant parameters (None: ``reconstructed``)
+    :param params: plant parameters (None: ``reconstructed``), or a
+        :class:`pam_gym.eval.joint_runner.JointPlant`: the episode runs on PAM-Joint-v0
+        (:func:`pam_gym.eval.joint_runner.run_joint_episode`, ``fidelity`` a joint's)
+        and returns a :class:`~pam_gym.eval.joint_runner.JointTrace`
     :param control_hz: control rate, Hz
     :param controller_overrides: keyword overrides for ``controllers.make``
     :param env: an env from :func:`make_env` for this experiment to reuse (not closed);
@@ -179,6 +182,15 @@ def run_episode(
         :class:`EpisodeTerminatedError` if the env terminates the episode early (the plant
         left its physical range)
     """
+    from pam_gym.eval.joint_runner import JointPlant, run_joint_episode
+
+    if isinstance(params, JointPlant):
+        if env is not None:
+            raise ValueError("run_episode(env=...) reuses a PAM-Track-v0 env; a JointPlant "
+                             "runs in an env of its own (pass env=None)")
+        return run_joint_episode(controller, experiment, seed, fidelity=fidelity,
+                                 params=params, control_hz=control_hz,
+                                 controller_overrides=controller_overrides)
     exp = get_experiment(experiment)
     own_env = env is None
     if own_env:
@@ -203,14 +215,19 @@ def overrun_message(experiment: Experiment, n_steps: int, control_hz: float) -> 
             f"at {control_hz:g} Hz) without truncating")
 
 
-def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
-             seed: int) -> Trace:
-    """The loop itself: ``env.reset(seed)``, ``ctrl.reset(...)``, then ``act`` -> ``step``
-    until truncation, recording ``info`` into preallocated arrays.
+def record_episode(env: gym.Env, ctrl: Any, experiment: str | Experiment, seed: int,
+                   keys: Sequence[str | None], obs_column: int, u_max_v: float
+                   ) -> NDArray[np.float64]:
+    """The loop of every env: ``env.reset(seed)``, ``ctrl.reset(...)``, then ``act`` ->
+    ``step`` until truncation, recording ``info`` into preallocated arrays.
 
-    :param env: a ``PAM-Track-v0`` env built for the experiment's reference
+    :param env: an env built for the experiment's reference (PAM-Track-v0 or
+        PAM-Joint-v0)
     :param ctrl: a controller following :class:`pam_gym.controllers.base.Controller`
-    :param label: the controller's label in the trace
+    :param keys: what each row records per sample: an ``info`` key, or None for the
+        observation's column ``obs_column`` (as the controller saw it, scaled)
+    :param u_max_v: the valve voltage of action 1, V (for ``ctrl.reset``)
+    :return: the samples, (len(keys), n + 1) for n steps
     :raises EpisodeTerminatedError: the env terminated early.
     :raises RuntimeError: the env ran past the reference's length
     """
@@ -219,32 +236,49 @@ def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
     control_hz = float(base.control_hz)
     dt_s = 1.0 / control_hz
     n = round(make_reference(exp.reference_id).duration_s * control_hz)  # steps
-    buf = np.empty((8, n + 1))  # rows: t, x, x_ref, voltage, pressure, x_dot, x_meas, spool
+    buf = np.empty((len(keys), n + 1))
+    info_rows = [(r, key) for r, key in enumerate(keys) if key is not None]
+    obs_rows = [r for r, key in enumerate(keys) if key is None]
     obs, info = env.reset(seed=seed)
     ctrl.reset(dt_s=dt_s, observation_space=env.observation_space,
-               action_space=env.action_space, u_max_v=float(base.params.u_max))
+               action_space=env.action_space, u_max_v=u_max_v)
     act, step = ctrl.act, env.step
     k, truncated = 0, False
     while True:
         if k > n:
             raise RuntimeError(overrun_message(exp, n, control_hz))
-        buf[0, k] = info["t"]
-        buf[1, k] = info["x"]
-        buf[2, k] = info["x_ref"]
-        buf[3, k] = info["voltage"]
-        buf[4, k] = info["pressure"]
-        buf[5, k] = info["x_dot"]
-        buf[6, k] = obs[OBS_X_MEAS]
-        buf[7, k] = info["spool_voltage"]
+        for r, key in info_rows:
+            buf[r, k] = info[key]
+        for r in obs_rows:
+            buf[r, k] = obs[obs_column]
         k += 1
         if truncated:
             break
         obs, _, terminated, truncated, info = step(act(obs))
         if terminated:
             raise EpisodeTerminatedError(terminated_message(info["t"]))
-    b = buf[:, :k].copy()
-    return Trace(label, exp.id, seed, dt_s, b[0], b[1], b[2], b[6] * OBS_SCALES[OBS_X_MEAS],
-                 b[3], b[4], b[5], b[7])
+    return buf[:, :k].copy()
+
+
+def run_loop(env: gym.Env, ctrl: Any, label: str, experiment: str | Experiment,
+             seed: int) -> Trace:
+    """:func:`record_episode` on a ``PAM-Track-v0`` env built for the experiment's
+    reference: its :class:`Trace`.
+
+    :param ctrl: a controller following :class:`pam_gym.controllers.base.Controller`
+    :param label: the controller's label in the trace
+    :raises EpisodeTerminatedError: the env terminated early.
+    :raises RuntimeError: the env ran past the reference's length
+    """
+    from pam_gym.eval.rollout import RECORD_KEYS
+
+    exp = get_experiment(experiment)
+    base = env.unwrapped
+    b = dict(zip(RECORD_KEYS, record_episode(env, ctrl, exp, seed, RECORD_KEYS, OBS_X_MEAS,
+                                             float(base.params.u_max)), strict=True))
+    return Trace(label, exp.id, seed, 1.0 / float(base.control_hz), b["t"], b["x"],
+                 b["x_ref"], b[None] * OBS_SCALES[OBS_X_MEAS], b["voltage"], b["pressure"],
+                 b["x_dot"], b["spool_voltage"])
 
 
 def _per_rig(name: str, value: Any, one: Any) -> list[Any] | None:

@@ -94,13 +94,17 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pam_gym.eval.cases import NOMINAL_POINT, Case, registered_name
+from pam_gym.eval.cases import NOMINAL_POINT, Case, case_columns, registered_name
+from pam_gym.eval.envs import env_of, quantities, resolve_lab
+from pam_gym.eval.joint_runner import SET_POINT_GAIN, JointPlant
 from pam_gym.eval.model_digests import model_digests
 from pam_gym.eval.suite import validate
-from pam_gym.lab import LabConfig, resolve_fidelity
+from pam_gym.joint_randomization import JointRandomization
+from pam_gym.lab import LabConfig
 from pam_gym.params import PAMParams
 from pam_gym.quantities import QUANTITIES
 from pam_gym.randomization import DomainRandomization, Relative
+from pam_gym.registration import ENV_ID, JOINT_ENV_ID
 
 __all__ = [
     "MAX_POINTS",
@@ -138,6 +142,13 @@ MAX_POINTS = 100_000
 about 0.3 s per case and 5 experiments, 10^5 points are weeks of one core per
 controller, and the cases' file ``cases.jsonl`` then holds about 0.5 GB per controller.
 More is refused rather than started."""
+
+
+def _numbers(fields: Mapping[str, Any]) -> dict[str, Any]:
+    """A plant's fields as JSON numbers (a JointPlant's nested joint and muscles as
+    objects of their own; no task: null)."""
+    return {k: _numbers(v) if isinstance(v, Mapping) else None if v is None else float(v)
+            for k, v in fields.items()}
 
 
 def _noise_seed(*entropy: int) -> int:
@@ -210,6 +221,17 @@ class Study(ABC):
         """The first part of :meth:`describe`."""
 
     @property
+    def env(self) -> str:
+        """The env its cases run on: PAM-Joint-v0 for a study of a
+        :class:`~pam_gym.eval.joint_runner.JointPlant`, else PAM-Track-v0."""
+        return env_of(self.params)
+
+    @property
+    def case_columns(self) -> tuple[str, ...]:
+        """The columns of its cases' rows (:func:`pam_gym.eval.cases.case_columns`)."""
+        return case_columns(self.env)
+
+    @property
     def n_cases(self) -> int:
         """How many cases the study has (points x experiments x controllers)."""
         return len(self.points) * len(self.experiments) * len(self.controllers)
@@ -259,11 +281,13 @@ class Study(ABC):
         :attr:`models`, so that a model replaced at the same path is a different study."""
         models = {"models": {c: dict(d) for c, d in sorted(self.models.items())}
                   } if self.models else {}
+        joint = {"env": JOINT_ENV_ID} if self.env == JOINT_ENV_ID else {}
         return {
             "format": _FORMAT_VERSION,
             "kind": self.kind,
             "seed": self.seed,
-            "params": {k: float(v) for k, v in dataclasses.asdict(self.params).items()},
+            **joint,
+            "params": _numbers(dataclasses.asdict(self.params)),
             "lab": {k: float(v) for k, v in dataclasses.asdict(self.lab).items()},
             "control_hz": float(self.control_hz),
             "controller_overrides": {c: {k: repr(v) for k, v in sorted(dict(o).items())}
@@ -293,7 +317,7 @@ class MonteCarloStudy(Study):
 
     kind: ClassVar[str] = "monte_carlo"
     n: int
-    distribution: DomainRandomization
+    distribution: DomainRandomization | JointRandomization
 
     @property
     def points(self) -> range:
@@ -308,7 +332,11 @@ class MonteCarloStudy(Study):
             raise ValueError(f"sample index {point} must be >= 0 (or {NOMINAL_POINT}: the "
                              "nominal plant)")
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, point]))
-        params, lab = self.distribution.sample(rng, self.params, self.lab)
+        if isinstance(self.params, JointPlant):  # the task stays the nominal joint's
+            joint, lab = self.distribution.sample(rng, self.params.joint, self.lab)
+            params = self.params.replace(joint=joint, task=self.params.reference_joint)
+        else:
+            params, lab = self.distribution.sample(rng, self.params, self.lab)
         return params, lab, _noise_seed(self.seed, point, 1)
 
     @property
@@ -328,10 +356,27 @@ class MonteCarloStudy(Study):
                 return {"relative": [r.low, r.high]}
             return None if r is None else list(r)
 
-        return {"distribution": {k: encode(r) for k, r in self.distribution.ranges().items()}}
+        return {"distribution": {k: encode(r) for k, r in distribution_ranges(
+            self.distribution).items()}}
 
     def _what(self) -> str:
         return f"Monte Carlo, {self.n} sampled plants + nominal"
+
+
+def distribution_ranges(distribution: DomainRandomization | JointRandomization
+                        ) -> dict[str, Any]:
+    """A study's distribution as name -> range (None: not varied): a
+    DomainRandomization's ``ranges()``, or a JointRandomization's four joint ranges and
+    its muscles' that the joint has (``muscle.supply_kpa_gauge``, ...; not the payload,
+    the spring or the position sensor)."""
+    if isinstance(distribution, DomainRandomization):
+        return distribution.ranges()
+    out: dict[str, Any] = {f.name: getattr(distribution, f.name)
+                           for f in dataclasses.fields(distribution) if f.name != "muscle"}
+    if distribution.muscle is not None:  # what the joint has of the muscles' quantities
+        out.update({f"muscle.{k}": r for k, r in distribution.muscle.ranges().items()
+                    if k in quantities(JOINT_ENV_ID)})
+    return out
 
 
 @dataclass(frozen=True)
@@ -389,8 +434,8 @@ class SweepStudy(Study):
         return range(self.grid.n)
 
     def plant(self, point: int) -> tuple[PAMParams, LabConfig, int]:
-        params, lab = QUANTITIES[self.grid.name].apply(self.params, self.lab,
-                                                       self.grid.value(point))
+        params, lab = quantities(self.env)[self.grid.name].apply(self.params, self.lab,
+                                                                 self.grid.value(point))
         return params, lab, _noise_seed(self.seed, 0, 2)
 
     @property
@@ -413,19 +458,21 @@ class SweepStudy(Study):
         return f"sweep {self.grid}"
 
 
-def parse_sweep(text: str) -> SweepGrid:
+def parse_sweep(text: str, env: str = ENV_ID) -> SweepGrid:
     """``"NAME=LO:HI:N"`` -> :class:`SweepGrid`.
 
+    :param env: whose quantities NAME is one of (:func:`pam_gym.eval.envs.quantities`:
+        the rig's, or the joint's ``m``, ``r``, ``co_contraction_pa``, ...)
     :raises ValueError: malformed text, an unknown name (the valid ones are listed),
         N < 2 or above :data:`MAX_POINTS`, LO >= HI or non-finite bounds
     """
-    example = "e.g. payload_kg=0.45:3.0:12"
+    example = ("e.g. payload_kg=0.45:3.0:12" if env == ENV_ID else "e.g. m=0.1:0.6:6")
     name, sep, grid = str(text).partition("=")
     parts = grid.split(":")
     if not sep or len(parts) != 3:
         raise ValueError(f"--sweep {text!r} must read NAME=LO:HI:N, {example}")
     name = name.strip()
-    _check_name(name)
+    _check_name(name, env)
     try:
         low, high = float(parts[0]), float(parts[1])
         n = int(parts[2])
@@ -437,9 +484,11 @@ def parse_sweep(text: str) -> SweepGrid:
     return grid
 
 
-def _check_name(name: str) -> None:
-    if name not in QUANTITIES:
-        raise ValueError(f"unknown sweep quantity {name!r}; valid: {', '.join(QUANTITIES)}")
+def _check_name(name: str, env: str = ENV_ID) -> None:
+    names = quantities(env)
+    if name not in names:
+        raise ValueError(f"unknown sweep quantity {name!r}" + ("" if env == ENV_ID else
+                         f" on {env}") + f"; valid: {', '.join(names)}")
 
 
 def _check_grid(g: SweepGrid, text: str) -> None:
@@ -529,7 +578,7 @@ def _check_seeds(labels: Sequence[str], overrides: Mapping[str, Mapping[str, Any
 
 
 def _common(controllers, experiments, fidelity, params, control_hz, seed,
-            overrides) -> dict[str, Any]:
+            overrides, env=ENV_ID) -> dict[str, Any]:
     """The validated fields every study has, as :class:`Study` keywords."""
     ctrl_list = [controllers] if isinstance(controllers, str) else list(controllers)
     if any(not isinstance(c, str) for c in ctrl_list):
@@ -544,7 +593,7 @@ def _common(controllers, experiments, fidelity, params, control_hz, seed,
             raise ValueError(f"{what} {twice[0]!r} given twice to the study; list each "
                              f"{what} once")
     names = list(dict.fromkeys(registered_name(c) for c in ctrl_list))
-    _, exps, plant = validate(names, experiments, 1, fidelity, params, control_hz)
+    _, exps, plant = validate(names, experiments, 1, fidelity, params, control_hz, env)
     ctrls = ctrl_list
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"study seed = {seed!r} must be an integer >= 0")
@@ -554,7 +603,7 @@ def _common(controllers, experiments, fidelity, params, control_hz, seed,
                          f"does not run ({', '.join(ctrls)})")
     _check_seeds(ctrls, overrides or {})
     return {"controllers": tuple(ctrls), "experiments": tuple(e.id for e in exps),
-            "seed": int(seed), "params": plant, "lab": resolve_fidelity(fidelity),
+            "seed": int(seed), "params": plant, "lab": resolve_lab(env, fidelity),
             "fidelity": fidelity if isinstance(fidelity, str) else "custom",
             "control_hz": float(control_hz),
             "controller_overrides": {k: dict(v) for k, v in (overrides or {}).items()}}
@@ -571,6 +620,7 @@ def monte_carlo(
     params: str | Mapping[str, float] | PAMParams | None = None,
     control_hz: float = 1000.0,
     controller_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    env: str = ENV_ID,
 ) -> MonteCarloStudy:
     """A Monte Carlo study of ``n`` sampled plants (module docs).
 
@@ -584,6 +634,10 @@ def monte_carlo(
     :param params: nominal plant (preset, overrides or PAMParams; None ``reconstructed``)
     :param control_hz: control rate, Hz
     :param controller_overrides: name -> keyword overrides for ``controllers.make``
+    :param env: ``PAM-Track-v0`` (default) or ``PAM-Joint-v0``: on the joint the plants
+        are drawn by :class:`pam_gym.joint_randomization.JointRandomization` (default:
+        its documented ranges, those of ``randomize=True``) around the nominal
+        JointPlant, and each case's references stay mapped with the nominal joint
     :raises ValueError: bad arguments, or a distribution that reaches an impossible plant
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -594,7 +648,15 @@ def monte_carlo(
                          f"{MAX_POINTS} (pam_gym.eval.studies.MAX_POINTS); draw at most "
                          f"{MAX_POINTS}")
     common = _common(controllers, experiments, fidelity, params, control_hz, seed,
-                     controller_overrides)
+                     controller_overrides, env)
+    if env == JOINT_ENV_ID:
+        jr = JointRandomization() if distribution is None else distribution
+        if not isinstance(jr, JointRandomization):
+            raise ValueError(f"distribution = {jr!r}: a study of {JOINT_ENV_ID} draws from a "
+                             "pam_gym.joint_randomization.JointRandomization")
+        plant = common["params"]
+        jr.check(plant.joint, plant.co_contraction_pa)
+        return MonteCarloStudy(n=int(n), distribution=jr, **common)
     lab = common["lab"]
     dist = STUDY_RANDOMIZATION if distribution is None else distribution
     off = [q.name for q in QUANTITIES.values()
@@ -614,12 +676,16 @@ def sweep(
     params: str | Mapping[str, float] | PAMParams | None = None,
     control_hz: float = 1000.0,
     controller_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    env: str = ENV_ID,
 ) -> SweepStudy:
     """A one-quantity sweep, everything else nominal (module docs).
 
     :param grid: ``"NAME=LO:HI:N"`` or a :class:`SweepGrid`; NAME a key of
-        :data:`pam_gym.quantities.QUANTITIES`, LO and HI in its unit; at most
-        :data:`MAX_POINTS` points
+        :data:`pam_gym.quantities.QUANTITIES` (on the joint of
+        :data:`pam_gym.eval.joint_quantities.JOINT_QUANTITIES`), LO and HI in its unit;
+        at most :data:`MAX_POINTS` points
+    :param env: ``PAM-Track-v0`` (default) or ``PAM-Joint-v0`` (every point keeps the
+        nominal joint's task: :mod:`pam_gym.eval.joint_quantities`)
     :raises ValueError: bad arguments, or a grid end that is not a valid plant or rig.
         The ends decide for the whole grid: the plant's and the rig's limits are
         monotone in each quantity (each is a bound on one quantity, or, for the
@@ -627,14 +693,20 @@ def sweep(
         values one quantity may take form an interval, as
         ``DomainRandomization.check`` relies on too.
     """
-    g = parse_sweep(grid) if isinstance(grid, str) else grid
-    _check_name(g.name)
+    g = parse_sweep(grid, env) if isinstance(grid, str) else grid
+    _check_name(g.name, env)
     _check_grid(g, str(g))
     common = _common(controllers, experiments, fidelity, params, control_hz, seed,
-                     controller_overrides)
+                     controller_overrides, env)
+    if g.name == "co_contraction_pa":
+        fixed = [c for c, o in common["controller_overrides"].items() if SET_POINT_GAIN in o]
+        if fixed:
+            raise ValueError(f"--sweep {g}: the sweep sets each controller's "
+                             f"{SET_POINT_GAIN}, which {fixed[0]!r} is given too; drop that "
+                             "gain or sweep something else")
     for v in (g.low, g.high):
         try:
-            QUANTITIES[g.name].apply(common["params"], common["lab"], v)
+            quantities(env)[g.name].apply(common["params"], common["lab"], v)
         except ValueError as err:
             raise ValueError(f"--sweep {g}: {g.name} = {v:g} is not possible: "
                              f"{' '.join(str(err).split())}") from None

@@ -41,13 +41,14 @@ CASES_FILE = "cases.jsonl"
 #: The eval modules whose code a case's numbers depend on (besides pam_gym and
 #: pam_gym.controllers).
 _CASE_CODE = ("runner.py", "batched.py", "suite.py", "metrics.py", "experiments.py",
-              "cases.py", "studies.py")
+              "cases.py", "studies.py", "envs.py", "joint_runner.py", "joint_quantities.py")
 
 
 def code_fingerprint() -> str:
     """16 hex digits of the SHA-256 of the source that computes a case: the packages
     ``pam_gym`` and ``pam_gym.controllers`` and the eval modules of a case (runner,
-    batched, suite, metrics, experiments, cases, studies). Files are named by import
+    batched, suite, metrics, experiments, cases, studies, and the joint's envs,
+    joint_runner, joint_quantities). Files are named by import
     path, so the fingerprint is the same for an editable and a wheel install of the same
     source."""
     import pam_gym
@@ -132,7 +133,7 @@ def _open(study: Study, out: Path, warn: Callable[[str], None]
                 end += len(line)
                 if not line.strip():
                     continue
-                row, problem = _parse_case(line)
+                row, problem = _parse_case(line, study.case_columns)
                 if problem is None:
                     done[(row["controller"], row["experiment"], row["point"])] = row
                 else:  # a case it names (if any) is computed again: last line wins
@@ -160,8 +161,12 @@ _TEXT_COLUMNS = ("controller", "experiment", "status", "error")
 _INT_COLUMNS = ("point", "noise_seed")
 
 
-def _parse_case(line: bytes) -> tuple[dict[str, Any], str | None]:
-    """A line of ``cases.jsonl`` -> (row, None), or (?, what is wrong with it)."""
+def _parse_case(line: bytes, columns: tuple[str, ...] = CASE_COLUMNS
+                ) -> tuple[dict[str, Any], str | None]:
+    """A line of ``cases.jsonl`` -> (row, None), or (?, what is wrong with it).
+
+    :param columns: the study's case columns (:attr:`pam_gym.eval.studies.Study.case_columns`)
+    """
     try:
         row = json.loads(line.decode("utf-8"))
     except UnicodeDecodeError:
@@ -170,11 +175,11 @@ def _parse_case(line: bytes) -> tuple[dict[str, Any], str | None]:
         return {}, f"not JSON ({err})"
     if not isinstance(row, dict):
         return {}, f"a JSON {type(row).__name__}, not an object"
-    missing = [c for c in CASE_COLUMNS if c not in row]
+    missing = [c for c in columns if c not in row]
     if missing:
         return row, (f"missing column{'s' if len(missing) > 1 else ''} "
                      f"{', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}")
-    for c in CASE_COLUMNS:
+    for c in columns:
         v = row[c]
         if c in _TEXT_COLUMNS:
             ok = isinstance(v, str)

@@ -12,6 +12,7 @@ read both.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -60,16 +61,18 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def sensitivity(frame: pd.DataFrame, min_samples: int = 10) -> pd.DataFrame:
+def sensitivity(frame: pd.DataFrame, min_samples: int = 10,
+                quantities: Iterable[str] = QUANTITIES) -> pd.DataFrame:
     """Spearman rank correlation of each case's headline error
     (:func:`pam_gym.eval.cases.primary_metric`) with each drawn quantity.
 
     Over the ``ok`` sampled cases of each controller and experiment (at least
-    ``min_samples``); quantities that do not vary are left out. Columns:
+    ``min_samples``); of ``quantities`` (names of columns; default the rig's,
+    :data:`pam_gym.quantities.QUANTITIES`), those that do not vary are left out. Columns:
     ``controller, experiment, quantity, rho``.
     """
     rows = []
-    varied = [q for q in QUANTITIES if q in frame and frame[q].nunique() > 1]
+    varied = [q for q in quantities if q in frame and frame[q].nunique() > 1]
     for (ctrl, exp), g in frame.groupby(["controller", "experiment"], sort=False):
         ok = g[(g["status"] == "ok") & (g["point"] != NOMINAL_POINT)]
         y = ok[primary_metric(exp)]
