@@ -70,7 +70,7 @@ plus an unknown constant torque ``d`` (N m), propagated by the plant's own integ
 nominal spool lag included), corrected each sample by the measured angle and both
 measured pressures. ``theta'' = joint_derivative(..., d)``. Why model-based, and why
 ``d``: as for the rig (:mod:`pam_gym.controllers.smc`). ``f`` holds ``-(B / J)
-theta''`` (B = b_j + r^2 (2c + mu (Pg1 + Pg2)), about 160 1/s at 200 kPa: the
+theta''`` (B = b_j + r^2 (2c + mu (Pg1 + Pg2)), B / J = 172 1/s at 200 kPa: the
 equivalent control cancels the joint's muscle damping), and a weight or stiffness the
 nominal joint gets wrong shows up at rest as a spurious acceleration that ``d`` absorbs.
 ``d`` starts at the value that balances the joint on the first readings (episodes start
@@ -85,10 +85,14 @@ command is saturated.
 
 Units: e rad, s rad/s^2, f, nu and K rad/s^3, g rad/s^3 per V, u V. Gains: the law's
 (:class:`JointSMCGains`) and the drive's (:class:`~pam_gym.controllers.joint_drive.DriveGains`);
-an unknown name is a ``ValueError`` listing all. The defaults are the rig's SMC's
-carried through r = 20 mm (K = 200 m/s^3 / r, phi = 0.2 m/s^2 / r, the observer's noises
-likewise), with lambda and K checked on a small grid on RANDOM joint references (never
-the five experiments), ``python -m pam_gym.controllers.joint_smc_grid`` (docs/joint.md).
+an unknown name is a ``ValueError`` listing all. The defaults: lambda = 80 1/s, K = 2000
+rad/s^3 and phi = 100 rad/s^2 are the best point of a small grid (lambda 20-160, K
+0-5e4, phi 10-100) on RANDOM joint references and randomised plants, never the five
+experiments: ``python -m pam_gym.controllers.joint_smc_grid`` (its module docstring;
+the table in docs/joint.md). The rig's gains carried through r = 20 mm (K = 200 m/s^3 /
+r = 1e4, phi = 0.2 m/s^2 / r = 10) track as closely there but make the valves chatter
+(mean step-to-step change 0.28 V against 0.017). The observer's noises are the rig's
+carried through r, not searched.
 
 What it reads of the observation (:data:`pam_gym.joint_observation.JOINT_OBS_INDEX`):
 ``theta_meas``, ``p1_meas``, ``p2_meas``, ``theta_ref``, ``omega_ref``, ``alpha_ref``,
@@ -466,16 +470,17 @@ def _smc_joint_step(obs: np.ndarray, z: np.ndarray, st: np.ndarray, gain_matrix:
 
 @dataclass(frozen=True)
 class JointSMCGains:
-    """Settings of the joint's integral SMC (module docstring; defaults: the rig's SMC's
-    carried through the 20 mm pulley)."""
+    """Settings of the joint's integral SMC (module docstring: lambda, K and phi from the
+    grid of :mod:`pam_gym.controllers.joint_smc_grid`, the observer's noises the rig's
+    SMC's carried through the 20 mm pulley)."""
 
     lam: float = gain(80.0, "1/s", doc="surface bandwidth lambda, NOT squared",
                       tune=(5.0, 500.0))
-    k_switch: float = gain(1e4, "rad/s^3", "nonnegative",
-                           doc="switching gain K (the rig's 200 m/s^3 / 20 mm)",
+    k_switch: float = gain(2000.0, "rad/s^3", "nonnegative",
+                           doc="switching gain K (40 m/s^3 of cable at 20 mm)",
                            tune=(50.0, 2.5e6))
-    phi: float = gain(10.0, "rad/s^2", doc="boundary layer of sat(s/phi) (the rig's 0.2 "
-                      "m/s^2 / 20 mm)", tune=(0.05, 1e3))
+    phi: float = gain(100.0, "rad/s^2", doc="boundary layer of sat(s/phi) (2 m/s^2 of "
+                      "cable at 20 mm)", tune=(0.05, 1e3))
     observer_q_omega_rad_s: float = gain(
         5e-3, "rad/s", doc="observer: rate process noise per sample, 1 sigma (the rig's "
         "1e-4 m/s / 20 mm)", tune=(5e-5, 0.5))

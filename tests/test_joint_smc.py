@@ -144,8 +144,8 @@ def _closed_loop(ctrl, steps: int, reference="sine_0.5hz", seed: int = 0, kick=N
         obs, _, terminated, _, info = env.step(action)
         assert not terminated
         z = ctrl.observer.z[0]
-        # the estimate after the correction of step k + 1 is judged against info at k + 1;
-        # here: the prediction for the new sample against the true new state
+        # after act, the observer's row is its prediction for the next sample: set it
+        # beside the true state the step reaches
         rows.append((info["t"], info["theta"], info["theta_dot"], info["theta_ref"],
                      z[0], z[1], z[4], action[0], action[1]))
     env.close()
@@ -156,8 +156,8 @@ def test_observer_converges_on_a_noiseless_run() -> None:
     """Noiseless readings (spool lag kept), sine_0.5hz under smc_joint. Unkicked, the
     observer's prediction of the true angle stays within 1e-7 rad and d (the torque the
     nominal model misses: none here) within 1e-5 N m. Knocked off by 2 mrad and 0.1 rad/s
-    at step 10, it is back within 1e-6 rad and 1e-4 rad/s after 0.3 s (measured 1.2e-7
-    rad, 3.5e-5 rad/s), and the torque error the kick caused (0.079 N m at most) has
+    at step 10, it is back within 1e-6 rad and 1e-4 rad/s after 0.3 s (measured 1.4e-7
+    rad, 3.6e-5 rad/s), and the torque error the kick caused (0.079 N m at most) has
     shrunk a hundredfold by 0.6 s."""
     r = _closed_loop(controllers.make("smc_joint"), 600, fidelity=NOISELESS)
     assert np.abs(r[:, 4] - r[:, 1]).max() < 1e-7 and np.abs(r[:, 6]).max() < 1e-5
@@ -178,7 +178,7 @@ def test_observer_converges_on_a_noiseless_run() -> None:
 def test_the_torque_bias_absorbs_the_nominal_models_weight_error() -> None:
     """The plant's link is 0.4 kg, the nominal joint's 0.3 kg; held at 0.3 rad (noiseless),
     d settles on the missing weight, -(0.1 kg) g l sin(0.3) = -0.04347 N m, within 0.1 %
-    (measured 6e-6 relative), and the angle is held within 1e-6 rad (measured 2.7e-8)."""
+    (measured 1.5e-6 relative), and the angle is held within 1e-6 rad (measured 2.8e-8)."""
     r = _closed_loop(controllers.make("smc_joint"), 2000, reference=hold(0.3, 3.0),
                      fidelity=NOISELESS, params={"m": 0.4})
     missing = -0.1 * 9.80665 * 0.15 * math.sin(0.3)
@@ -189,7 +189,7 @@ def test_the_torque_bias_absorbs_the_nominal_models_weight_error() -> None:
 # --- tracking -----------------------------------------------------------------------------
 def test_smc_joint_holds_the_mapped_step() -> None:
     """The mapped step experiment (6 s, lab fidelity, seed 0): the steady-state error of
-    the true angle over Table 4's window (5.0 .. 5.5 s), measured 0.00091 mm of cable;
+    the true angle over Table 4's window (5.0 .. 5.5 s), measured 0.00069 mm of cable;
     the bound is 0.003 mm (about one encoder code, 1.92 um; pid_joint's is 0.0010 mm)."""
     r = _closed_loop(controllers.make("smc_joint"), 6000, reference="step")
     exp = EXPERIMENTS["step"]
@@ -199,7 +199,7 @@ def test_smc_joint_holds_the_mapped_step() -> None:
 
 def test_smc_joint_tracks_the_mapped_half_hertz_sine_without_termination() -> None:
     """3 s of sine_0.5hz (lab, seed 0): max |theta - theta_D| over 1..3 s, measured
-    0.0012 mm of cable; bound 0.005 mm (pid_joint's 0.0297 mm, pismc_joint's 0.269 mm)."""
+    0.00082 mm of cable; bound 0.005 mm (pid_joint's 0.0297 mm, pismc_joint's 0.269 mm)."""
     r = _closed_loop(controllers.make("smc_joint"), 3000)
     err_mm = np.abs(r[r[:, 0] >= 1.0 - 1e-9, 1] - r[r[:, 0] >= 1.0 - 1e-9, 3]).max() * 20.0
     assert err_mm < 0.005
