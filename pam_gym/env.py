@@ -15,27 +15,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
 
-from pam_gym.episode import Episode, draw_episode, fill_noise
-from pam_gym.inputs import check_reset_options, check_seed, scalar_action
+from pam_gym import kernel
+from pam_gym.env_base import KernelEnv
+from pam_gym.episode import Episode, draw_episode
+from pam_gym.inputs import scalar_action
 from pam_gym.kernel import (
-    BAD_ACTION,
     N_SIM,
     NEEDS_HANDLING,
     NOISE_BLOCK,
-    NOISE_EXHAUSTED,
-    NOISE_I,
-    NONFINITE,
     TERMINATED,
-    TIME,
     TRUNCATED,
     X_REF,
     X,
     configure,
     read_report,
     reset_one,
-    simulation_error,
     step_one,
 )
 from pam_gym.lab import LabConfig
@@ -53,7 +48,7 @@ __all__ = ["PAMTrackEnv"]
 _ACT_ON = NEEDS_HANDLING | TERMINATED | TRUNCATED
 
 
-class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
+class PAMTrackEnv(KernelEnv):
     """
     ## Description
 
@@ -210,6 +205,10 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
+    _kernel = kernel
+    _draw_episode = staticmethod(draw_episode)
+    _trace_slots = (X, X_REF)
+    _terminated_why = "terminated: x left the physical range"
 
     def __init__(
         self,
@@ -263,45 +262,7 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None:
             self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
 
-    # --- public properties ------------------------------------------------------------
-    @property
-    def control_hz(self) -> float:
-        """Control rate, Hz."""
-        return self._settings.control_hz
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return 1.0 / self._settings.control_hz
-
-    @property
-    def randomization(self) -> DomainRandomization | None:
-        """The domain randomisation drawn at each reset, or None."""
-        return self._settings.randomization
-
-    # --- the Gymnasium API ------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode (see Starting State); ``options={"reference": ...}`` switches it.
-
-        :param seed: seeds ``np_random``; the same seed gives the same episode bit for bit.
-            An integer in [0, 2**63) (Python or numpy, not a bool) or None.
-        :param options: ``{"reference": id or Reference}`` or None.
-        :raises TypeError: a seed that is not an integer, options that are not a dict.
-        :raises ValueError: a seed out of range, an unknown option or reference.
-        """
-        seed = check_seed(seed)  # every check before anything changes
-        spec = self._ref_spec
-        options = check_reset_options(options)
-        if "reference" in options:
-            spec = resolve_reference_spec(options["reference"], self._settings.control_hz)
-        super().reset(seed=seed)
-        self._ref_spec = spec
-        episode = draw_episode(self._settings, self._ref_spec, self.np_random, self._noise)
-        self._start(episode)
-        return self._obs.copy(), read_report(self._sim)[1]
-
+    # --- the Gymnasium API (reset, close: pam_gym.env_base.KernelEnv) ----------------
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -358,68 +319,28 @@ class PAMTrackEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._renderer.draw(info["t"], info["x"], info["x_ref"], info["pressure"],
                                    info["voltage"], self._trace.samples())
 
-    def close(self) -> None:
-        """Release the renderer's figure."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    # --- the plant's parts (the rest: pam_gym.env_base.KernelEnv) --------------------
+    def _resolve_reference(self, ref: Any) -> str | Reference:
+        return resolve_reference_spec(ref, self._settings.control_hz)
 
-    # --- internals --------------------------------------------------------------------
-    def _start(self, episode: Episode) -> None:
-        self.reference = episode.reference
+    def _start_plant(self, episode: Episode) -> None:
         self.params = episode.params
-        self.lab = episode.lab
-        self._has_noise = episode.has_noise
         s = self._settings
         self._p[:] = episode.params.as_array()
         configure(self._sim, self._p, episode.lab, s.control_hz, s.reward_weights,
                   episode.n_steps)
-        ref = episode.reference
-        self._breaks = np.array(ref.breaks)  # private writable copies (one numba type)
-        self._coefs = np.array(ref.coefs)
-        self._sines = np.array(ref.sines)
+
+    def _reset_kernel(self) -> None:
         reset_one(self._sim, self._p, self._breaks, self._coefs, self._sines, self._noise,
                   self._obs)
-        self._needs_reset = False
-        self._slow_next = False
-        if self._trace is not None:
-            self._trace.clear()
-            self._trace.push(0.0, float(self._sim[X]), float(self._sim[X_REF]))
-            self._last_frame_t = -math.inf
-            if self._renderer is not None:
-                self._renderer.set_params(episode.params)
-            if self.render_mode == "human":
-                self.render()
 
-    def _prepare_step(self) -> None:
-        if self._needs_reset:
-            raise ResetNeeded(f"call reset() before step(): {self._reset_why}")
-        if self._sim[NOISE_I] >= NOISE_BLOCK:
-            fill_noise(self.np_random, self._noise, self._has_noise)
-            self._sim[NOISE_I] = 0.0
-        self._slow_next = False
+    def _restart_render(self, episode: Episode) -> None:
+        self._last_frame_t = -math.inf
+        if self._renderer is not None:
+            self._renderer.set_params(episode.params)
+        if self.render_mode == "human":
+            self.render()
 
-    def _handle_status(self, status: int, action: float) -> None:
-        if status & BAD_ACTION:
-            raise ValueError(
-                f"action = {action!r} is not finite; pass a number in [-1, 1] "
-                "(finite values outside are clipped)"
-            )
-        if status & NONFINITE:
-            self._needs_reset = True
-            self._slow_next = True
-            self._reset_why = "the last step raised a SimulationError"
-            raise simulation_error(self._sim)
-        if status & (TERMINATED | TRUNCATED):
-            t = float(self._sim[TIME])
-            self._reset_why = (
-                f"the episode ended at t = {t:g} s (" + (
-                    "terminated: x left the physical range" if status & TERMINATED else
-                    "truncated at the end of the reference"
-                ) + ")"
-            )
-            self._needs_reset = True
-            self._slow_next = True
-        elif status & NOISE_EXHAUSTED:
-            self._slow_next = True  # refill right before the next step needs a row
-
+    def _bad_action(self, action: float) -> str:
+        return (f"action = {action!r} is not finite; pass a number in [-1, 1] "
+                "(finite values outside are clipped)")

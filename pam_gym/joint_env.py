@@ -14,30 +14,23 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
 
-from pam_gym.episode import fill_noise
-from pam_gym.inputs import check_reset_options, check_seed
+from pam_gym import joint_kernel
+from pam_gym.env_base import KernelEnv
 from pam_gym.joint import CO_CONTRACTION_PA, JointParams
 from pam_gym.joint_inputs import joint_action
 from pam_gym.joint_kernel import (
-    BAD_ACTION,
     N_SIM,
     NEEDS_HANDLING,
     NOISE_BLOCK,
     NOISE_COLUMNS,
-    NOISE_EXHAUSTED,
-    NOISE_I,
-    NONFINITE,
     TERMINATED,
     THETA,
     THETA_REF,
-    TIME,
     TRUNCATED,
     configure,
     read_report,
     reset_one,
-    simulation_error,
     step_one,
 )
 from pam_gym.joint_lab import JointLabConfig
@@ -59,7 +52,7 @@ __all__ = ["PAMJointEnv"]
 _ACT_ON = NEEDS_HANDLING | TERMINATED | TRUNCATED
 
 
-class PAMJointEnv(gym.Env[np.ndarray, np.ndarray]):
+class PAMJointEnv(KernelEnv):
     """
     ## Description
 
@@ -153,6 +146,10 @@ class PAMJointEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS}
+    _kernel = joint_kernel
+    _draw_episode = staticmethod(draw_joint_episode)
+    _trace_slots = (THETA, THETA_REF)
+    _terminated_why = "terminated: a contraction left [0, workspace at supply]"
 
     def __init__(
         self,
@@ -201,42 +198,6 @@ class PAMJointEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None:
             self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
 
-    @property
-    def control_hz(self) -> float:
-        """Control rate, Hz."""
-        return self._settings.control_hz
-
-    @property
-    def dt(self) -> float:
-        """Control period, s."""
-        return 1.0 / self._settings.control_hz
-
-    @property
-    def randomization(self) -> JointRandomization | None:
-        """The randomisation drawn at each reset, or None."""
-        return self._settings.randomization
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode (see Starting State); ``options={"reference": ...}`` switches it.
-
-        :param seed: an integer in [0, 2**63) or None; the same seed gives the same
-            episode bit for bit.
-        :param options: ``{"reference": id or Reference}`` or None.
-        :raises TypeError: a seed that is not an integer, options that are not a dict.
-        :raises ValueError: a seed out of range, an unknown option or reference.
-        """
-        seed = check_seed(seed)
-        spec = self._ref_spec
-        options = check_reset_options(options)
-        if "reference" in options:
-            spec = resolve_joint_reference_spec(options["reference"], self._settings)
-        super().reset(seed=seed)
-        self._ref_spec = spec
-        self._start(draw_joint_episode(self._settings, spec, self.np_random, self._noise))
-        return self._obs.copy(), read_report(self._sim)[1]
-
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -276,61 +237,26 @@ class PAMJointEnv(gym.Env[np.ndarray, np.ndarray]):
                                    info["pressure1"], info["pressure2"], info["voltage1"],
                                    info["voltage2"], self._trace.samples())
 
-    def close(self) -> None:
-        """Release the renderer's figure."""
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    # --- the joint's parts (the rest: pam_gym.env_base.KernelEnv) --------------------
+    def _resolve_reference(self, ref: Any) -> str | Reference:
+        return resolve_joint_reference_spec(ref, self._settings)
 
-    def _start(self, episode: JointEpisode) -> None:
-        self.reference = episode.reference
+    def _start_plant(self, episode: JointEpisode) -> None:
         self.joint = episode.joint
-        self.lab = episode.lab
-        self._has_noise = episode.has_noise
         s = self._settings
         self._p[:] = episode.joint.muscle.as_array()
         self._q[:] = episode.joint.as_array()
         configure(self._sim, self._p, self._q, episode.lab, s.control_hz, s.reward_weights,
                   episode.n_steps, episode.rest)
-        ref = episode.reference
-        self._breaks = np.array(ref.breaks)
-        self._coefs = np.array(ref.coefs)
-        self._sines = np.array(ref.sines)
+
+    def _reset_kernel(self) -> None:
         reset_one(self._sim, self._p, self._q, self._breaks, self._coefs, self._sines,
                   self._noise, self._obs)
-        self._needs_reset = False
-        self._slow_next = False
-        if self._trace is not None:
-            self._trace.clear()
-            self._trace.push(0.0, float(self._sim[THETA]), float(self._sim[THETA_REF]))
-            if self._renderer is not None:
-                self._renderer.set_joint(episode.joint)
 
-    def _prepare_step(self) -> None:
-        if self._needs_reset:
-            raise ResetNeeded(f"call reset() before step(): {self._reset_why}")
-        if self._sim[NOISE_I] >= NOISE_BLOCK:
-            fill_noise(self.np_random, self._noise, self._has_noise)
-            self._sim[NOISE_I] = 0.0
-        self._slow_next = False
+    def _restart_render(self, episode: JointEpisode) -> None:
+        if self._renderer is not None:
+            self._renderer.set_joint(episode.joint)
 
-    def _handle_status(self, status: int, action: tuple[float, float]) -> None:
-        if status & BAD_ACTION:
-            raise ValueError(f"action = {list(action)!r} is not finite; pass two numbers in "
-                             "[-1, 1] (finite values outside are clipped)")
-        if status & NONFINITE:
-            self._needs_reset = True
-            self._slow_next = True
-            self._reset_why = "the last step raised a SimulationError"
-            raise simulation_error(self._sim)
-        if status & (TERMINATED | TRUNCATED):
-            t = float(self._sim[TIME])
-            self._reset_why = (
-                f"the episode ended at t = {t:g} s (" + (
-                    "terminated: a contraction left [0, workspace at supply]"
-                    if status & TERMINATED else "truncated at the end of the reference")
-                + ")")
-            self._needs_reset = True
-            self._slow_next = True
-        elif status & NOISE_EXHAUSTED:
-            self._slow_next = True
+    def _bad_action(self, action: tuple[float, float]) -> str:
+        return (f"action = {list(action)!r} is not finite; pass two numbers in "
+                "[-1, 1] (finite values outside are clipped)")

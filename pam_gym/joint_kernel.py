@@ -63,23 +63,25 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
 from pam_gym._index import PATM, PS, U_MAX
-from pam_gym.errors import SimulationError
-from pam_gym.joint_dynamics import in_range, joint_derivative, joint_substeps
-from pam_gym.joint_lab import JointLabConfig
-from pam_gym.joint_observation import fill_joint_observation, joint_reward
-from pam_gym.kernel import (  # the status bits: one definition for both tasks
+from pam_gym.batch_kernel import (  # the status bits: one definition for both tasks
     BAD_ACTION,
     NEEDS_HANDLING,
     NOISE_EXHAUSTED,
     NONFINITE,
     TERMINATED,
     TRUNCATED,
+    report_env,
+    run_batch,
+    thread_share,
 )
+from pam_gym.errors import SimulationError
+from pam_gym.joint_dynamics import in_range, joint_derivative, joint_substeps
+from pam_gym.joint_lab import JointLabConfig
+from pam_gym.joint_observation import fill_joint_observation, joint_reward
 from pam_gym.references import evaluate_segment, find_segment, next_segment
 from pam_gym.sensors import measure
 from pam_gym.valve import spool_decay
@@ -275,16 +277,7 @@ def step_batch(sims, params, joints, breaks, coefs, sines, sizes, noise, obs, ac
     """
     args = (sims, params, joints, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
             terminated, truncated, status)
-    if threads <= 1:
-        return _step_serial(*args)
-    before = numba.get_num_threads() if numba_threads is None else numba_threads
-    if threads == before:
-        return _step_parallel(threads, *args)
-    numba.set_num_threads(threads)
-    try:
-        return _step_parallel(threads, *args)
-    finally:
-        numba.set_num_threads(before)
+    return run_batch(_step_serial, _step_parallel, args, threads, numba_threads)
 
 
 # --- the three phases of a step, and the drivers --------------------------------------
@@ -535,18 +528,10 @@ def _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise
                 status[e] = _end_step(sim, params[e], joints[e], breaks[e][: sizes[e, 0]],
                                       coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]],
                                       noise[e], obs[e], actions[e, 0], actions[e, 1])
-            st = status[e]
-            for r in range(_REPORT_SLOTS.shape[0]):
-                out[r, e] = sim[_REPORT_SLOTS[r]]
-            term = (st & TERMINATED) != 0
-            trunc = (st & TRUNCATED) != 0
-            terminated[e] = term
-            truncated[e] = trunc
-            done[e] = term or trunc
-            if st & NEEDS_HANDLING:
-                n_flag += 1
-            if term or trunc:
-                n_done += 1
+            f, d = report_env(sim, status[e], e, _REPORT_SLOTS, out, terminated, truncated,
+                              done)
+            n_flag += f
+            n_done += d
     return n_flag, n_done
 
 
@@ -564,12 +549,10 @@ def _step_parallel(threads, sims, params, joints, breaks, coefs, sines, sizes, n
     # One contiguous share of whole blocks per thread (static: which thread steps which env
     # changes nothing in the numbers).
     n = sims.shape[0]
-    n_blocks = (n + LANES - 1) // LANES
     n_flag = 0
     n_done = 0
     for c in prange(threads):
-        e0 = min(n, (c * n_blocks // threads) * LANES)
-        e1 = min(n, ((c + 1) * n_blocks // threads) * LANES)
+        e0, e1 = thread_share(c, threads, n, LANES)
         f, d = _step_range(e0, e1, sims, params, joints, breaks, coefs, sines, sizes, noise,
                            obs, actions, done, out, terminated, truncated, status,
                            np.empty((_N_SCRATCH, LANES)))

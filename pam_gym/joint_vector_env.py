@@ -21,30 +21,11 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
-from gymnasium.error import ResetNeeded
-from gymnasium.utils import seeding
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
 
-from pam_gym.episode import fill_noise
-from pam_gym.inputs import check_reset_options, vector_seeds
+from pam_gym import joint_kernel
 from pam_gym.joint import CO_CONTRACTION_PA, JointParams
 from pam_gym.joint_inputs import joint_vector_actions
-from pam_gym.joint_kernel import (
-    INFO_KEYS,
-    N_SIM,
-    NOISE_BLOCK,
-    NOISE_COLUMNS,
-    NOISE_I,
-    NONFINITE,
-    REPORT_SLOTS,
-    configure,
-    read_batch_report,
-    read_report,
-    simulation_error,
-    step_batch,
-)
+from pam_gym.joint_kernel import NOISE_COLUMNS, configure, step_batch
 from pam_gym.joint_lab import JointLabConfig
 from pam_gym.joint_observation import DEFAULT_REWARD_WEIGHTS, joint_observation_bounds
 from pam_gym.joint_randomization import JointRandomization
@@ -58,9 +39,14 @@ from pam_gym.joint_settings import (
 )
 from pam_gym.params import PAMParams
 from pam_gym.references import DEFAULT_MAX_REST_S, Reference
-from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer
+from pam_gym.render import TRACE_S
 from pam_gym.threads import ThreadPolicy
-from pam_gym.vector_env import MAX_RENDERED_ENVS, _first_nonfinite
+from pam_gym.vector_base import (
+    KernelVectorEnv,
+    check_num_envs,
+    first_nonfinite,
+    settings_per_env,
+)
 
 __all__ = ["PAMJointVectorEnv", "throughput"]
 
@@ -68,31 +54,10 @@ __all__ = ["PAMJointVectorEnv", "throughput"]
 def _settings_per_env(n: int, fidelity: Any, params: Any, *common: Any) -> list[JointSettings]:
     """The checked settings of each env: ``fidelity`` and ``params`` are one value for
     all envs or a list or tuple of ``n`` (a dict of overrides is one value)."""
-    per_env = {}
-    for name, value in (("fidelity", fidelity), ("params", params)):
-        if isinstance(value, (list, tuple)):
-            if len(value) != n:
-                raise ValueError(f"{name} is a sequence of {len(value)}; pass one value for all "
-                                 f"envs or a sequence of num_envs = {n}")
-            per_env[name] = value
-    if not per_env:
-        return [resolve_joint_settings(fidelity, params, *common)] * n
-    made: dict[tuple[int, int], JointSettings] = {}
-    out = []
-    for i in range(n):
-        f = per_env["fidelity"][i] if "fidelity" in per_env else fidelity
-        p = per_env["params"][i] if "params" in per_env else params
-        key = (id(f), id(p))
-        if key not in made:
-            try:
-                made[key] = resolve_joint_settings(f, p, *common)
-            except ValueError as err:
-                raise ValueError(f"env {i}: {err}") from None
-        out.append(made[key])
-    return out
+    return settings_per_env(n, fidelity, params, resolve_joint_settings, *common)
 
 
-class PAMJointVectorEnv(VectorEnv):
+class PAMJointVectorEnv(KernelVectorEnv):
     """``num_envs`` independent ``PAM-Joint-v0`` joints in one batched, parallel env.
 
     Arguments are those of :class:`pam_gym.joint_env.PAMJointEnv` (whose docstring is the
@@ -124,11 +89,9 @@ class PAMJointVectorEnv(VectorEnv):
     Attributes per env (lists, current episode): ``references``, ``joints``, ``labs``.
     """
 
-    metadata = {
-        "render_modes": ["rgb_array"],
-        "render_fps": RENDER_FPS,
-        "autoreset_mode": AutoresetMode.NEXT_STEP,
-    }
+    _kernel = joint_kernel
+    _draw_episode = staticmethod(draw_joint_episode)
+    _trace_keys = ("theta", "theta_ref")
 
     def __init__(
         self,
@@ -145,228 +108,54 @@ class PAMJointVectorEnv(VectorEnv):
         co_contraction_pa: float = CO_CONTRACTION_PA,
         num_threads: int | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
-                num_envs < 1):
-            raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1, e.g. "
-                             "num_envs=64")
-        n = int(num_envs)
-        self._policy = ThreadPolicy(num_threads)
-        self._timed = self._policy.timed(n)
-        self._env_settings = _settings_per_env(
+        n = check_num_envs(num_envs, 64)
+        policy = ThreadPolicy(num_threads)
+        env_settings = _settings_per_env(
             n, fidelity, params, control_hz, randomize, reward_weights, random_duration_s,
             random_max_rest_s, co_contraction_pa)
-        self._settings = self._env_settings[0]
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode = {render_mode!r} is not supported by the vector "
-                             "env; pass None or 'rgb_array'")
-        self.num_envs = n
-        self.render_mode = render_mode
-        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.action_space = batch_space(self.single_action_space, n)
-        bounds = joint_observation_bounds()
-        self.single_observation_space = spaces.Box(-bounds, bounds, bounds.shape, np.float32)
-        self.observation_space = batch_space(self.single_observation_space, n)
-
+        joint = env_settings[0].joint
+        self._init_batch(n, policy, env_settings, render_mode, 2, joint_observation_bounds(),
+                         joint.muscle.as_array(), NOISE_COLUMNS)
         self._ref_specs = self._resolve_references(reference)
-        self._rngs: list[np.random.Generator] | None = None
-        #: Current episode of each env: reference, joint and lab.
-        self.references: list[Reference | None] = [None] * n
+        #: Current episode of each env's joint (``references`` and ``labs``: the base's).
         self.joints: list[JointParams] = [s.joint for s in self._env_settings]
-        self.labs: list[JointLabConfig] = [s.lab for s in self._env_settings]
+        self._joints = np.tile(joint.as_array(), (n, 1))
 
-        self._sims = np.zeros((n, N_SIM))
-        self._params = np.tile(self._settings.joint.muscle.as_array(), (n, 1))
-        self._joints = np.tile(self._settings.joint.as_array(), (n, 1))
-        self._breaks = np.zeros((n, 2))
-        self._coefs = np.zeros((n, 1, 8))
-        self._sines = np.zeros((n, 1, 3))
-        self._sizes = np.zeros((n, 3), dtype=np.int64)
-        self._noise = np.zeros((n, NOISE_BLOCK, NOISE_COLUMNS))
-        self._has_noise = np.zeros(n, dtype=bool)
-        self._done = np.zeros(n, dtype=bool)
-        self._status = np.zeros(n, dtype=np.int64)
-        self._n_flag = 0
-        self._n_done = 0
-        self._needs_reset = True
-        mask = np.ones(n, dtype=bool)
-        mask.setflags(write=False)
-        self._masks = {f"_{key}": mask for key in INFO_KEYS}
-        self._n_rendered = min(n, MAX_RENDERED_ENVS) if render_mode is not None else 0
-        self._traces = [TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
-                        for _ in range(self._n_rendered)]
-        self._renderers: list[JointRenderer] | None = None
-
-    @property
-    def last_step_threads(self) -> int:
-        """Threads the last step used."""
-        return self._policy.last
-
-    def reset(
-        self,
-        *,
-        seed: int | Sequence[int | None] | None = None,
-        options: dict[str, Any] | None = None,
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset every env; see the class docstring for ``seed`` and ``options``.
-
-        :raises TypeError: a seed that is not an integer, options that are not a dict.
-        :raises ValueError: a seed out of range or a list of the wrong length, an unknown
-            option or reference. A refused reset changes nothing.
-        """
-        n = self.num_envs
-        seeds = vector_seeds(seed, n)
-        options = check_reset_options(options)
-        specs = self._ref_specs
-        if "reference" in options:
-            specs = self._resolve_references(options["reference"])
-        super().reset(seed=seeds[0] if seeds is not None else None)
-        if seeds is not None:
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        elif self._rngs is None:
-            master = int(np.random.SeedSequence().entropy) % (2**63)
-            self._rngs = [seeding.np_random(master + i)[0] for i in range(n)]
-        self._ref_specs = specs
-        for i in range(n):
-            self._install(i, draw_joint_episode(self._env_settings[i], specs[i], self._rngs[i],
-                                                self._noise[i]))
-        self._done[:] = True  # step_batch resets every env whose done flag is set
-        obs, _, _, _, info = self._run(np.zeros((n, 2)))
-        self._needs_reset = False
-        for trace in self._traces:
-            trace.clear()
-        self._record_traces(info)
-        return obs, info
-
-    def step(
-        self, actions: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every env (NEXT_STEP autoreset of those that ended last step).
-
-        :param actions: real numbers of shape (num_envs, 2), in [-1, 1] (clipped).
-        :raises TypeError: not real numbers. :raises ValueError: NaN or inf, another
-            shape (nothing is stepped). :raises SimulationError: a non-finite state.
-        """
+    # --- the joint's parts (the rest: pam_gym.vector_base.KernelVectorEnv) -------------
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        """Actions of shape (num_envs, 2), real and finite (class docs)."""
         a = joint_vector_actions(actions, self.num_envs)
-        bad = _first_nonfinite(a.reshape(-1))
+        bad = first_nonfinite(a.reshape(-1))
         if bad >= 0:
             raise ValueError(f"action of env {bad // 2} = {a[bad // 2].tolist()!r} is not "
                              "finite; pass numbers in [-1, 1] (finite values outside are "
                              "clipped). No env was stepped.")
-        if self._needs_reset:
-            raise ResetNeeded("call reset() before step() (also after a SimulationError)")
-        resetting = None
-        if self._n_done:
-            resetting = self._done.copy()
-            for i in np.flatnonzero(self._done):
-                self._install(i, draw_joint_episode(self._env_settings[i], self._ref_specs[i],
-                                                    self._rngs[i], self._noise[i]))
-        if self._n_flag:
-            idx = np.flatnonzero((self._sims[:, NOISE_I] >= NOISE_BLOCK) & ~self._done)
-            for i in idx:
-                fill_noise(self._rngs[i], self._noise[i], bool(self._has_noise[i]))
-                self._sims[i, NOISE_I] = 0.0
-        result = self._run(a)
-        if self._traces:
-            if resetting is not None:
-                for i in np.flatnonzero(resetting[: self._n_rendered]):
-                    self._traces[i].clear()
-            self._record_traces(result[4])
-        return result
+        return a
 
-    def render(self) -> tuple[np.ndarray, ...] | None:
-        """Frames (uint8 (400, 720, 3)) of the first ``MAX_RENDERED_ENVS`` envs."""
-        if self.render_mode is None:
-            return None
-        if self._renderers is None:
-            self._renderers = [JointRenderer(self.joints[i], trace_s=TRACE_S)
-                               for i in range(self._n_rendered)]
-        frames = []
-        for i, renderer in enumerate(self._renderers):
-            renderer.set_joint(self.joints[i])
-            _, info = read_report(self._sims[i])
-            frames.append(renderer.draw(info["t"], info["theta"], info["theta_ref"],
-                                        info["pressure1"], info["pressure2"], info["voltage1"],
-                                        info["voltage2"], self._traces[i].samples()))
-        return tuple(frames)
+    def _resolve_reference(self, ref: Any, settings: JointSettings) -> str | Reference:
+        return resolve_joint_reference_spec(ref, settings)
 
-    def close_extras(self, **kwargs: Any) -> None:
-        """Release the renderers' figures."""
-        for renderer in self._renderers or ():
-            renderer.close()
-        self._renderers = None
-
-    def _resolve_references(self, new_ref: Any) -> list[str | Reference]:
-        n = self.num_envs
-        if isinstance(new_ref, (list, tuple)):
-            if len(new_ref) != n:
-                raise ValueError(f"reference is a sequence of {len(new_ref)}; pass one "
-                                 f"reference for all envs or a sequence of num_envs = {n}")
-            return [resolve_joint_reference_spec(r, s)
-                    for r, s in zip(new_ref, self._env_settings, strict=True)]
-        if all(s is self._settings for s in self._env_settings):
-            return [resolve_joint_reference_spec(new_ref, self._settings)] * n
-        return [resolve_joint_reference_spec(new_ref, s) for s in self._env_settings]
-
-    def _install(self, i: int, episode: JointEpisode) -> None:
-        """Write env i's new episode into the batched arrays."""
+    def _install_plant(self, i: int, episode: JointEpisode) -> None:
         s = self._settings
         self._params[i] = episode.joint.muscle.as_array()
         self._joints[i] = episode.joint.as_array()
         configure(self._sims[i], self._params[i], self._joints[i], episode.lab, s.control_hz,
                   s.reward_weights, episode.n_steps, episode.rest)
-        ref = episode.reference
-        nb, nk, ns = ref.breaks.shape[0], ref.coefs.shape[0], ref.sines.shape[0]
-        self._ensure_capacity(nb, nk, ns)
-        self._breaks[i, :nb] = ref.breaks
-        self._coefs[i, :nk] = ref.coefs
-        self._sines[i, :ns] = ref.sines
-        self._sizes[i] = (nb, nk, ns)
-        self._has_noise[i] = episode.has_noise
-        self.references[i] = ref
         self.joints[i] = episode.joint
-        self.labs[i] = episode.lab
 
-    def _ensure_capacity(self, nb: int, nk: int, ns: int) -> None:
-        n = self.num_envs
-        if nb > self._breaks.shape[1]:
-            grown = np.zeros((n, max(nb, 2 * self._breaks.shape[1])))
-            grown[:, : self._breaks.shape[1]] = self._breaks
-            self._breaks = grown
-        if nk > self._coefs.shape[1]:
-            grown = np.zeros((n, max(nk, 2 * self._coefs.shape[1]), 8))
-            grown[:, : self._coefs.shape[1]] = self._coefs
-            self._coefs = grown
-        if ns > self._sines.shape[1]:
-            grown = np.zeros((n, max(ns, 2 * self._sines.shape[1]), 3))
-            grown[:, : self._sines.shape[1]] = self._sines
-            self._sines = grown
-
-    def _run(self, actions: np.ndarray):
-        n = self.num_envs
-        obs = np.empty((n, self.single_observation_space.shape[0]), dtype=np.float32)
-        out = np.empty((len(REPORT_SLOTS), n))
-        terminated = np.empty(n, dtype=bool)
-        truncated = np.empty(n, dtype=bool)
-        threads = self._policy.threads_for(n)
-        start = time.perf_counter() if self._timed else 0.0
-        self._n_flag, self._n_done = step_batch(
+    def _step_kernel(self, obs, actions, out, terminated, truncated, threads):
+        return step_batch(
             self._sims, self._params, self._joints, self._breaks, self._coefs, self._sines,
             self._sizes, self._noise, obs, actions, self._done, out, terminated, truncated,
             self._status, threads, self._policy.numba_threads)
-        if self._timed:
-            self._policy.record(threads, n, time.perf_counter() - start)
-        if self._n_flag:
-            failed = np.flatnonzero(self._status & NONFINITE)
-            if failed.size:
-                self._needs_reset = True
-                raise simulation_error(self._sims[failed[0]], f" in env {failed[0]}")
-        rewards, info = read_batch_report(out)
-        info.update(self._masks)
-        return obs, rewards, terminated, truncated, info
 
-    def _record_traces(self, info: dict[str, Any]) -> None:
-        for i, trace in enumerate(self._traces):
-            trace.push(float(info["t"][i]), float(info["theta"][i]), float(info["theta_ref"][i]))
+    def _make_renderer(self, i: int) -> JointRenderer:
+        return JointRenderer(self.joints[i], trace_s=TRACE_S)
+
+    def _draw_frame(self, i, renderer, info, trace):
+        renderer.set_joint(self.joints[i])
+        return renderer.draw(info["t"], info["theta"], info["theta_ref"], info["pressure1"],
+                             info["pressure2"], info["voltage1"], info["voltage2"], trace)
 
 
 def throughput(num_envs: int = 256, steps: int = 2000, num_threads: int | None = 1,

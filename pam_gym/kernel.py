@@ -84,12 +84,22 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
 from pam_gym._index import PATM, PS, U_MAX, T
 from pam_gym._rig_index import N_Q, Q_FRIC, Q_FRIC_FC, Q_HYST, Q_LATENCY, Q_LINE, Q_LINE_PHI
+from pam_gym.batch_kernel import (  # the status bits (TERMINATED: x left [X_MIN_M, X_MAX_M])
+    BAD_ACTION,
+    NEEDS_HANDLING,
+    NOISE_EXHAUSTED,
+    NONFINITE,
+    TERMINATED,
+    TRUNCATED,
+    report_env,
+    run_batch,
+    thread_share,
+)
 from pam_gym.dynamics import derivative, equilibrium_pressure, substeps_for
 from pam_gym.errors import SimulationError
 from pam_gym.lab import LabConfig
@@ -177,14 +187,6 @@ NOISE_BLOCK = 512
 X_MIN_M = -5e-3
 X_MAX_M = 60e-3
 
-# --- status bits returned by the kernels ----------------------------------------------
-TERMINATED = 1  #: x left [X_MIN_M, X_MAX_M]
-TRUNCATED = 2  #: the reference's end was reached (N_STEPS steps)
-NOISE_EXHAUSTED = 4  #: the noise block is used up: refill before the next step
-BAD_ACTION = 8  #: the action was NaN or inf; nothing was changed
-NONFINITE = 16  #: the integration produced a non-finite state
-#: The bits the env must act on before the next step (refill the noise, raise).
-NEEDS_HANDLING = NOISE_EXHAUSTED | BAD_ACTION | NONFINITE
 
 
 def read_report(sim: np.ndarray) -> tuple[float, dict[str, float]]:
@@ -354,16 +356,7 @@ def step_batch(sims, params, breaks, coefs, sines, sizes, noise, obs, actions, d
     """
     args = (sims, params, breaks, coefs, sines, sizes, noise, obs, actions, done, out,
             terminated, truncated, status)
-    if threads <= 1:
-        return _step_serial(*args)
-    before = numba.get_num_threads() if numba_threads is None else numba_threads
-    if threads == before:  # the calling thread's setting, kept for later calls
-        return _step_parallel(threads, *args)
-    numba.set_num_threads(threads)
-    try:
-        return _step_parallel(threads, *args)
-    finally:
-        numba.set_num_threads(before)
+    return run_batch(_step_serial, _step_parallel, args, threads, numba_threads)
 
 
 # --- the three phases of a step, and the drivers --------------------------------------
@@ -689,18 +682,10 @@ def _step_range(e0, e1, sims, params, breaks, coefs, sines, sizes, noise, obs, a
                 status[e] = _end_step(sim, params[e], breaks[e][: sizes[e, 0]],
                                       coefs[e][: sizes[e, 1]], sines[e][: sizes[e, 2]],
                                       noise[e], obs[e], actions[e])
-            st = status[e]
-            for r in range(_REPORT_SLOTS.shape[0]):
-                out[r, e] = sim[_REPORT_SLOTS[r]]
-            term = (st & TERMINATED) != 0
-            trunc = (st & TRUNCATED) != 0
-            terminated[e] = term
-            truncated[e] = trunc
-            done[e] = term or trunc
-            if st & NEEDS_HANDLING:
-                n_flag += 1
-            if term or trunc:
-                n_done += 1
+            f, d = report_env(sim, status[e], e, _REPORT_SLOTS, out, terminated, truncated,
+                              done)
+            n_flag += f
+            n_done += d
     return n_flag, n_done
 
 
@@ -718,12 +703,10 @@ def _step_parallel(threads, sims, params, breaks, coefs, sines, sizes, noise, ob
     # One contiguous share of whole blocks per thread (static: which thread steps which env
     # changes nothing in the numbers).
     n = sims.shape[0]
-    n_blocks = (n + LANES - 1) // LANES
     n_flag = 0
     n_done = 0
     for c in prange(threads):
-        e0 = min(n, (c * n_blocks // threads) * LANES)
-        e1 = min(n, ((c + 1) * n_blocks // threads) * LANES)
+        e0, e1 = thread_share(c, threads, n, LANES)
         f, d = _step_range(e0, e1, sims, params, breaks, coefs, sines, sizes, noise, obs,
                            actions, done, out, terminated, truncated, status,
                            np.empty((_N_SCRATCH, LANES)))
