@@ -10,17 +10,27 @@ true angle theta and reference theta_D (degrees) over the last :data:`pam_gym.re
 seconds. The trace is a :class:`pam_gym.render.TraceBuffer`, the frame rate
 :data:`pam_gym.render.RENDER_FPS`, as PAM-Track-v0's; drawing uses matplotlib's Agg
 canvas (no window, no global pyplot state).
+
+``python -m pam_gym.joint_render --out docs/figures/joint_frame.png`` writes one frame as a
+PNG (:func:`main`): PAM-Joint-v0 on a reference (default ``sine_0.5hz``) driven by a
+registered joint controller (default ``pismc_joint``) from ``reset(seed=--seed)`` up to
+the time ``--t`` (default 2 s), the frame :meth:`PAMJointEnv.render` returns then. It
+refuses to overwrite an existing file.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 from pam_gym.joint import JointParams
 
-__all__ = ["FRAME_SHAPE", "JointRenderer"]
+__all__ = ["FRAME_SHAPE", "JointRenderer", "joint_frame", "main"]
 
 #: Shape of a frame: (height, width, RGB).
 FRAME_SHAPE = (400, 720, 3)
@@ -150,3 +160,87 @@ class JointRenderer:
     def close(self) -> None:
         """Release the figure."""
         self._fig = None
+
+
+def joint_frame(reference: str = "sine_0.5hz", controller: str = "pismc_joint", t_s: float = 2.0,
+                fidelity: str = "lab", seed: int = 0) -> np.ndarray:
+    """The frame of PAM-Joint-v0 at time ``t_s`` under ``controller`` (module docs).
+
+    :param reference: a joint reference id (``pam_gym.joint_references``).
+    :param controller: a registered controller that takes the joint's spaces
+        (``pismc_joint``, ``pid_joint``, ...).
+    :param t_s: simulated time of the frame, s, in (0, the reference's duration];
+        rounded to whole control periods.
+    :param fidelity: ``"lab"`` or ``"ideal"``. :param seed: the reset seed.
+    :return: uint8 :data:`FRAME_SHAPE`.
+    :raises ValueError: ``t_s`` outside the episode, an unknown reference or controller,
+        or the joint left its range before ``t_s``.
+    """
+    import gymnasium as gym
+
+    from pam_gym import controllers
+    from pam_gym.registration import JOINT_ENV_ID
+
+    env = gym.make(JOINT_ENV_ID, reference=reference, fidelity=fidelity,
+                   render_mode="rgb_array")
+    try:
+        base = env.unwrapped
+        ctrl = controllers.make(controller)
+        obs, _ = env.reset(seed=seed)
+        duration = base.reference.duration_s
+        if not (isinstance(t_s, (int, float)) and 0.0 < t_s <= duration):
+            raise ValueError(f"t = {t_s!r} s must be in (0, {duration:g}] s, the length of "
+                             f"{reference!r}; pass e.g. --t 2.0")
+        ctrl.reset(dt_s=base.dt, observation_space=env.observation_space,
+                   action_space=env.action_space, u_max_v=float(base.joint.muscle.u_max))
+        for _ in range(round(t_s * base.control_hz)):
+            obs, _, terminated, _, info = env.step(ctrl.act(obs))
+            if terminated:
+                raise ValueError(f"{controller} on {reference}: the joint left its range at "
+                                 f"t = {info['t']:.3f} s, before t = {t_s:g} s")
+        return env.render()
+    finally:
+        env.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m pam_gym.joint_render``: write one frame of the joint as a PNG (module
+    docs). Exit 0, or 2 with a message naming the bad value."""
+    parser = argparse.ArgumentParser(prog="python -m pam_gym.joint_render",
+                                     description="Write a rendered frame of PAM-Joint-v0 "
+                                                 "as a PNG.")
+    parser.add_argument("--out", required=True, help="the PNG to write (must not exist)")
+    parser.add_argument("--reference", default="sine_0.5hz", help="joint reference id")
+    parser.add_argument("--controller", default="pismc_joint",
+                        help="registered joint controller")
+    parser.add_argument("--t", type=float, default=2.0, help="time of the frame, s")
+    parser.add_argument("--fidelity", default="lab", choices=("lab", "ideal"))
+    parser.add_argument("--seed", type=int, default=0, help="reset seed")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        print(f"joint_render: --out {out} must end in .png", file=sys.stderr)
+        return 2
+    if out.exists() or out.is_symlink():
+        print(f"joint_render: --out {out} exists; pass a new path (this command does not "
+              "overwrite a file it did not create)", file=sys.stderr)
+        return 2
+    if not out.parent.is_dir():
+        print(f"joint_render: --out {out}: the folder {out.parent} does not exist",
+              file=sys.stderr)
+        return 2
+    try:
+        frame = joint_frame(args.reference, args.controller, args.t, args.fidelity, args.seed)
+    except ValueError as err:
+        print(f"joint_render: {err}", file=sys.stderr)
+        return 2
+    from matplotlib import image
+
+    image.imsave(out, frame)
+    print(f"wrote {out} ({frame.shape[1]}x{frame.shape[0]} px): {args.controller} on "
+          f"{args.reference}, t = {args.t:g} s, fidelity {args.fidelity}, seed {args.seed}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
