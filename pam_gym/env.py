@@ -21,9 +21,7 @@ from pam_gym.env_base import KernelEnv
 from pam_gym.episode import Episode, draw_episode
 from pam_gym.inputs import scalar_action
 from pam_gym.kernel import (
-    N_SIM,
     NEEDS_HANDLING,
-    NOISE_BLOCK,
     TERMINATED,
     TRUNCATED,
     X_REF,
@@ -38,7 +36,7 @@ from pam_gym.observation import DEFAULT_REWARD_WEIGHTS, observation_bounds
 from pam_gym.params import PAMParams
 from pam_gym.randomization import DomainRandomization
 from pam_gym.references import DEFAULT_MAX_REST_S, Reference
-from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer, TrackRenderer
+from pam_gym.render import RENDER_FPS, TRACE_S, TrackRenderer
 from pam_gym.settings import resolve_reference_spec, resolve_settings
 
 __all__ = ["PAMTrackEnv"]
@@ -243,24 +241,10 @@ class PAMTrackEnv(KernelEnv):
         self.params: PAMParams = self._settings.params
         self.lab: LabConfig = self._settings.lab
 
-        self._sim = np.zeros(N_SIM)
         self._p = self.params.as_array().copy()
-        self._breaks = np.zeros(2)
-        self._coefs = np.zeros((1, 8))
-        self._sines = np.zeros((0, 3))
-        self._noise = np.zeros((NOISE_BLOCK, 2))
-        self._obs = np.zeros(bounds.shape, np.float32)
-        self._has_noise = False
-        # True whenever the next step must first leave the fast path: before the first
-        # reset, after an error, and when the noise block needs a refill.
-        self._slow_next = True
-        self._needs_reset = True
-        self._reset_why = "the env has not been reset since it was made"
-        self._trace: TraceBuffer | None = None
+        self._init_state(bounds, 2, render_mode)
         self._renderer: TrackRenderer | None = None
         self._last_frame_t = -math.inf
-        if render_mode is not None:
-            self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
 
     # --- the Gymnasium API (reset, close: pam_gym.env_base.KernelEnv) ----------------
     def step(

@@ -25,6 +25,7 @@ from gymnasium.error import ResetNeeded
 
 from pam_gym.episode import fill_noise
 from pam_gym.inputs import check_reset_options, check_seed
+from pam_gym.render import TRACE_S, TraceBuffer
 
 __all__ = ["KernelEnv"]
 
@@ -32,8 +33,8 @@ __all__ = ["KernelEnv"]
 class KernelEnv(gym.Env[np.ndarray, np.ndarray]):
     """One env of a compiled kernel (module docs); not an env by itself.
 
-    A subclass's ``__init__`` sets ``_settings``, ``_ref_spec``, ``_sim``, ``_noise``,
-    ``_obs``, ``_trace`` and the flags below; its ``step`` calls :meth:`_prepare_step`
+    A subclass's ``__init__`` sets ``_settings`` and ``_ref_spec`` and calls
+    :meth:`_init_state`; its ``step`` calls :meth:`_prepare_step`
     when ``_slow_next`` is set and :meth:`_handle_status` when the kernel's status has a
     bit to act on.
     """
@@ -48,6 +49,32 @@ class KernelEnv(gym.Env[np.ndarray, np.ndarray]):
     _trace_slots: tuple[int, int]
     #: Why a terminated episode ended, for ``ResetNeeded``'s message.
     _terminated_why: str
+
+    # --- set-up ----------------------------------------------------------------------
+    def _init_state(self, bounds: np.ndarray, noise_columns: int, render_mode: str | None
+                    ) -> None:
+        """The kernel's arrays, the flags and the trace of a new env (before any reset).
+
+        :param bounds: observation bounds (obs size,). :param noise_columns: columns of
+            the noise block. :param render_mode: a trace is kept when not None.
+        """
+        k = self._kernel
+        self._sim = np.zeros(k.N_SIM)
+        self._breaks = np.zeros(2)
+        self._coefs = np.zeros((1, 8))
+        self._sines = np.zeros((0, 3))
+        self._noise = np.zeros((k.NOISE_BLOCK, noise_columns))
+        self._obs = np.zeros(bounds.shape, np.float32)
+        self._has_noise = False
+        # True whenever the next step must first leave the fast path: before the first
+        # reset, after an error, and when the noise block needs a refill.
+        self._slow_next = True
+        self._needs_reset = True
+        self._reset_why = "the env has not been reset since it was made"
+        self._trace: TraceBuffer | None = None
+        self._renderer: Any = None
+        if render_mode is not None:
+            self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
 
     # --- public properties -----------------------------------------------------------
     @property

@@ -20,9 +20,7 @@ from pam_gym.env_base import KernelEnv
 from pam_gym.joint import CO_CONTRACTION_PA, JointParams
 from pam_gym.joint_inputs import joint_action
 from pam_gym.joint_kernel import (
-    N_SIM,
     NEEDS_HANDLING,
-    NOISE_BLOCK,
     NOISE_COLUMNS,
     TERMINATED,
     THETA,
@@ -45,7 +43,7 @@ from pam_gym.joint_settings import (
 )
 from pam_gym.params import PAMParams
 from pam_gym.references import DEFAULT_MAX_REST_S, Reference
-from pam_gym.render import RENDER_FPS, TRACE_S, TraceBuffer
+from pam_gym.render import RENDER_FPS, TRACE_S
 
 __all__ = ["PAMJointEnv"]
 
@@ -181,22 +179,10 @@ class PAMJointEnv(KernelEnv):
         self.joint: JointParams = self._settings.joint
         self.lab: JointLabConfig = self._settings.lab
 
-        self._sim = np.zeros(N_SIM)
         self._p = self.joint.muscle.as_array().copy()
         self._q = self.joint.as_array().copy()
-        self._breaks = np.zeros(2)
-        self._coefs = np.zeros((1, 8))
-        self._sines = np.zeros((0, 3))
-        self._noise = np.zeros((NOISE_BLOCK, NOISE_COLUMNS))
-        self._obs = np.zeros(bounds.shape, np.float32)
-        self._has_noise = False
-        self._slow_next = True
-        self._needs_reset = True
-        self._reset_why = "the env has not been reset since it was made"
-        self._trace: TraceBuffer | None = None
+        self._init_state(bounds, NOISE_COLUMNS, render_mode)
         self._renderer: JointRenderer | None = None
-        if render_mode is not None:
-            self._trace = TraceBuffer(max(1, round(TRACE_S * self._settings.control_hz)))
 
     def step(
         self, action: np.ndarray
