@@ -1,4 +1,4 @@
-"""``pam-bench``: the speed targets of PAM-Track-v0, each a ratio measured in one process.
+"""``pam-bench``: the speed targets of pam-gym's envs, each a ratio measured in one process.
 
 Each figure is the median of several interleaved rounds, and each target is a ratio of
 two things timed in the same process at the same time, so the ratios hold on a shared,
@@ -9,9 +9,16 @@ noisy machine where absolute times do not. Printed, each with its target:
 - native vector env at ``--num-envs`` envs against CartPole-v1's vector env (target
   >= 0.5, on an idle machine: the line says how many cores other processes used
   meanwhile, from ``/proc/stat``);
+- the joint: ``PAM-Joint-v0``'s native vector env
+  (:class:`pam_gym.joint_vector_env.PAMJointVectorEnv`, two muscles and their valves per
+  env) at ``--num-envs`` envs against PAM-Track-v0's at the same size, both with their
+  thread count chosen per step (no target: the figure shows what the second muscle
+  costs);
 - under load: with one busy-loop process started by pam-bench (and stopped after), the
   vector env at 64 and at ``--num-envs`` envs with its thread count chosen per step
-  (:mod:`pam_gym.threads`) against the same env on one thread (target >= 0.9);
+  (:mod:`pam_gym.threads`) against the same env on one thread (target >= 0.9), and the
+  joint's vector env at ``--num-envs`` envs the same way (the same thread policy, the
+  same target);
 - study throughput: the env-steps per second of a Monte Carlo study's cases
   (``pismc``, ``smc``, ``pid`` on ``--study-experiment``, ``--study-samples`` sampled
   plants and the nominal one, all of a controller in one batch,
@@ -38,7 +45,7 @@ from collections.abc import Callable, Iterator, Sequence
 import gymnasium as gym
 import numpy as np
 
-from pam_gym.registration import ENV_ID  # importing pam_gym registers it
+from pam_gym.registration import ENV_ID, JOINT_ENV_ID  # importing pam_gym registers them
 from pam_gym.threads import IdleCores
 
 __all__ = [
@@ -47,6 +54,7 @@ __all__ = [
     "VectorTimer",
     "busy_process",
     "vector_under_load",
+    "joint_against_track",
     "study_throughput",
     "eval_speedup",
     "main",
@@ -190,18 +198,21 @@ def busy_process() -> Iterator[subprocess.Popen]:
         proc.wait()
 
 
-def vector_under_load(num_envs: int, steps: int, rounds: int, settle_s: float = 0.6
-                      ) -> tuple[float, float, float | None, int]:
+def vector_under_load(num_envs: int, steps: int, rounds: int, settle_s: float = 0.6,
+                      env_id: str = ENV_ID) -> tuple[float, float, float | None, int]:
     """With one busy process running: the vector env's env-steps/s with its thread count
     chosen per step, and on one thread, at ``num_envs`` envs.
 
     The busy process runs from before the warm-up (``settle_s`` of steps, long enough
     for the thread choice to measure it) to the end. Returns (automatic rate, one-thread
     rate, cores' worth other processes used meanwhile, threads of the last step).
+
+    :param env_id: ``PAM-Track-v0`` (default) or ``PAM-Joint-v0``: an env whose native
+        vector env takes ``num_threads``.
     """
     with busy_process():
-        auto = VectorTimer(ENV_ID, num_envs)
-        single = VectorTimer(ENV_ID, num_envs, num_threads=1)
+        auto = VectorTimer(env_id, num_envs)
+        single = VectorTimer(env_id, num_envs, num_threads=1)
         end = time.perf_counter() + settle_s
         while time.perf_counter() < end:
             auto.rate(1)
@@ -213,6 +224,26 @@ def vector_under_load(num_envs: int, steps: int, rounds: int, settle_s: float = 
     auto.close()
     single.close()
     return rates["auto"], rates["single"], others[0], threads
+
+
+def joint_against_track(num_envs: int, steps: int, rounds: int
+                        ) -> tuple[float, float, float | None, int]:
+    """Env-steps per second of PAM-Joint-v0's native vector env and of PAM-Track-v0's, at
+    ``num_envs`` envs each, both with their thread count chosen per step, timed in
+    alternation (median of ``rounds``; each timing at least :data:`MIN_TIMING_S`).
+
+    Each steps a constant action of 0.1 (the joint: on both valves) on random references;
+    episodes that end autoreset, as in training. Returns (joint rate, rig rate, cores'
+    worth other processes used meanwhile, threads of the joint's last step).
+    """
+    joint, track = VectorTimer(JOINT_ENV_ID, num_envs), VectorTimer(ENV_ID, num_envs)
+    with _others_meanwhile() as others:
+        rates = _interleaved({"joint": lambda: joint.rate(steps, MIN_TIMING_S),
+                              "track": lambda: track.rate(steps, MIN_TIMING_S)}, rounds)
+    threads = joint.env.unwrapped.last_step_threads
+    joint.close()
+    track.close()
+    return rates["joint"], rates["track"], others[0], threads
 
 
 def study_throughput(samples: int, experiment: str, rounds: int
@@ -371,10 +402,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  real-time factor {vec['pam'] * dt:10.0f} x (all envs); {threads} thread(s); "
           f"other processes used {_cores(others[0])} meanwhile")
 
+    joint, track, load, threads = joint_against_track(n, args.vec_steps, args.rounds)
+    print(f"joint vector env x{n}  {JOINT_ENV_ID} {joint / 1e6:8.2f} M env-steps/s   "
+          f"{ENV_ID} {track / 1e6:8.2f} M env-steps/s   ratio {joint / track:5.2f} "
+          "(no target: the cost of the second muscle)")
+    print(f"  real-time factor {joint * dt:10.0f} x (all envs); {threads} thread(s); "
+          f"other processes used {_cores(load)} meanwhile")
+
     print("under load: one busy-loop process running")
-    for size in dict.fromkeys((SMALL_BATCH, n)):
-        auto, one, load, threads = vector_under_load(size, args.vec_steps, args.rounds)
-        print(f"vector env x{size}  chosen threads {auto / 1e6:8.2f} M env-steps/s   "
+    loaded = [(ENV_ID, size) for size in dict.fromkeys((SMALL_BATCH, n))] + [(JOINT_ENV_ID, n)]
+    for env_id, size in loaded:
+        auto, one, load, threads = vector_under_load(size, args.vec_steps, args.rounds,
+                                                     env_id=env_id)
+        label = "vector env" if env_id == ENV_ID else f"joint vector env ({JOINT_ENV_ID})"
+        print(f"{label} x{size}  chosen threads {auto / 1e6:8.2f} M env-steps/s   "
               f"1 thread {one / 1e6:8.2f} M env-steps/s   ratio {auto / one:5.2f} "
               "(target >= 0.9)")
         print(f"  {threads} thread(s) chosen; other processes used {_cores(load)} meanwhile")

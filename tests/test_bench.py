@@ -42,6 +42,7 @@ def test_every_target_is_printed_as_a_finite_ratio_with_its_target(output):
         ("single env", "<=", 1.0),
         ("vector env", ">=", 0.5),  # against CartPole-v1
         ("vector env", ">=", 0.9),  # under load, 64 envs (= --num-envs here: one line)
+        ("joint vector", ">=", 0.9),  # under load, PAM-Joint-v0 at --num-envs
         ("study throughput", ">=", 0.25),
         ("pam-eval speed-up", ">=", 10.0),
     ]
@@ -52,11 +53,30 @@ def test_the_load_during_each_measurement_is_printed(output):
     _, text = output
     assert "under load: one busy-loop process running" in text
     loads = re.findall(r"other processes used (unknown|[0-9.]+ cores) meanwhile", text)
-    assert len(loads) == 5  # single env, vector env, under load, study, evaluation
+    # single env, vector env, joint against rig, under load (rig, joint), study, evaluation
+    assert len(loads) == 7
     assert "thread(s) chosen" in text
     lanes = re.search(r"batched with its lanes on (\d+) thread\(s\); on 1 thread +([0-9.]+) s "
                       r"\(ratio +([0-9.]+)\)", text)
     assert lanes and int(lanes.group(1)) >= 1 and float(lanes.group(2)) > 0.0
+
+
+def test_the_joint_vector_env_is_timed_against_the_rigs_in_the_same_run(output):
+    _, text = output
+    line = re.search(r"^joint vector env x64  PAM-Joint-v0 +([0-9.]+) M env-steps/s   "
+                     r"PAM-Track-v0 +([0-9.]+) M env-steps/s   ratio +([0-9.]+) \(no target",
+                     text, re.MULTILINE)
+    assert line, text
+    joint, track, ratio = (float(g) for g in line.groups())
+    assert joint > 0.0 and track > 0.0 and math.isfinite(ratio) and ratio > 0.0
+    assert re.search(r"^joint vector env \(PAM-Joint-v0\) x64  chosen threads", text,
+                     re.MULTILINE)
+
+
+def test_the_joint_is_timed_under_load_with_its_thread_count_chosen():
+    auto, one, _, threads = bench.vector_under_load(8, 2, 1, settle_s=0.05,
+                                                   env_id="PAM-Joint-v0")
+    assert auto > 0.0 and one > 0.0 and threads >= 1
 
 
 def test_the_busy_process_runs_during_the_block_and_is_gone_after():
