@@ -3,7 +3,9 @@
 The class docstring of :class:`PAMTrackEnv` is the environment's manual. The physics is
 that of :mod:`pam_gym.dynamics`; one step is one call of the compiled kernel
 :func:`pam_gym.kernel.step_one`, which the native vector env
-(:class:`pam_gym.vector_env.PAMTrackVectorEnv`) shares.
+(:class:`pam_gym.vector_env.PAMTrackVectorEnv`) shares. Reset, the slow path of a step
+and the status handling are :class:`pam_gym.env_base.KernelEnv`'s, shared with
+PAM-Joint-v0.
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@
 The class docstring of :class:`PAMJointEnv` is the environment's manual (docs/joint.md,
 "The env"). The plant is :mod:`pam_gym.joint_dynamics`; one step is one call of the
 compiled kernel :func:`pam_gym.joint_kernel.step_one`, which the native vector env
-(:class:`pam_gym.joint_vector_env.PAMJointVectorEnv`) shares.
+(:class:`pam_gym.joint_vector_env.PAMJointVectorEnv`) shares. Reset, the slow path of a
+step and the status handling are :class:`pam_gym.env_base.KernelEnv`'s, shared with
+PAM-Track-v0.
 """
 
 from __future__ import annotations

@@ -54,7 +54,9 @@ REST_THETA, REST_P1, _P2    the state a reset starts from: at rest at         ra
 as the rows of its ``out`` array. Status bits: :data:`TERMINATED` (a contraction left
 [0, workspace at supply]) and :data:`TRUNCATED` (the reference's end) end the episode;
 :data:`NEEDS_HANDLING` (:data:`NOISE_EXHAUSTED`, :data:`BAD_ACTION`, :data:`NONFINITE`)
-asks the env to act before the next step. The noise block is a (:data:`NOISE_BLOCK`, 3)
+asks the env to act before the next step (the bits, the per-env report, the threads'
+shares and the dispatch: :mod:`pam_gym.batch_kernel`, shared with the linear rig's
+kernel). The noise block is a (:data:`NOISE_BLOCK`, 3)
 array of standard normals (columns: angle, pressure 1, pressure 2) that the env refills
 from its ``np_random`` when :data:`NOISE_EXHAUSTED` is reported.
 """

@@ -11,6 +11,9 @@ its own reference, joint and noise block. So env i of a vector env reset with
 ``seed=s`` produces bit for bit the observations, rewards and info of a scalar env reset
 with ``seed=s + i`` and given the same actions (and, after an autoreset, of that scalar
 env reset again without a seed). :func:`throughput` measures its env-steps per second.
+
+What does not depend on the plant is :class:`pam_gym.vector_base.KernelVectorEnv`, shared
+with PAM-Track-v0's vector env; this module holds the joint's parts.
 """
 
 from __future__ import annotations

@@ -73,7 +73,10 @@ behind each, and :func:`read_report` returns ``(reward, info)`` from one ``sim``
 :func:`step_batch` writes the same slots, :data:`REPORT_SLOTS`, as the rows of its
 ``out`` array. The kernels return status bits: :data:`TERMINATED` and :data:`TRUNCATED`
 end the episode, and any bit of :data:`NEEDS_HANDLING` (:data:`NOISE_EXHAUSTED`,
-:data:`BAD_ACTION`, :data:`NONFINITE`) asks the env to act before the next step.
+:data:`BAD_ACTION`, :data:`NONFINITE`) asks the env to act before the next step (the
+bits are defined once for both tasks in :mod:`pam_gym.batch_kernel`, which also holds the
+per-env report, the threads' shares and the serial/parallel dispatch that this kernel's
+and the joint's batch loops share).
 
 The noise block is a (:data:`NOISE_BLOCK`, 2) array of standard normals (column 0:
 position, column 1: pressure) that the env refills from its ``np_random`` when

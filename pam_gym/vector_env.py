@@ -9,6 +9,10 @@ for every env, on as many threads as pay: :mod:`pam_gym.threads`), its own
 env i of a vector env reset with ``seed=s`` produces bit for bit the observations,
 rewards and info of a scalar env reset with ``seed=s + i`` and given the same actions
 (and, after an autoreset, of that scalar env reset again without a seed).
+
+What does not depend on the plant (seeding, the batched arrays, autoreset, noise refill,
+threads, report, traces and renderers) is :class:`pam_gym.vector_base.KernelVectorEnv`,
+shared with PAM-Joint-v0's vector env; this module holds the rig's parts.
 """
 
 from __future__ import annotations
