@@ -141,6 +141,21 @@ def time_vector(env_id: str, num_envs: int, steps: int, seed: int = 0,
     return rate
 
 
+def _race(first: VectorTimer, second: VectorTimer, steps: int, rounds: int
+          ) -> tuple[float, float, float | None, int]:
+    """Time two vector envs in alternation (median of ``rounds``, each timing ``steps``
+    batched steps and at least :data:`MIN_TIMING_S`), then close both. Returns (first's
+    rate, second's rate, cores' worth other processes used meanwhile, threads of the
+    first's last step)."""
+    with _others_meanwhile() as others:
+        rates = _interleaved({"first": lambda: first.rate(steps, MIN_TIMING_S),
+                              "second": lambda: second.rate(steps, MIN_TIMING_S)}, rounds)
+    threads = first.env.unwrapped.last_step_threads
+    first.close()
+    second.close()
+    return rates["first"], rates["second"], others[0], threads
+
+
 def _mid_action(space: gym.Space) -> np.ndarray | int:
     if isinstance(space, gym.spaces.Discrete):
         return 1
@@ -217,13 +232,7 @@ def vector_under_load(num_envs: int, steps: int, rounds: int, settle_s: float = 
         while time.perf_counter() < end:
             auto.rate(1)
             single.rate(1)
-        with _others_meanwhile() as others:
-            rates = _interleaved({"auto": lambda: auto.rate(steps, MIN_TIMING_S),
-                                  "single": lambda: single.rate(steps, MIN_TIMING_S)}, rounds)
-        threads = auto.env.unwrapped.last_step_threads
-    auto.close()
-    single.close()
-    return rates["auto"], rates["single"], others[0], threads
+        return _race(auto, single, steps, rounds)
 
 
 def joint_against_track(num_envs: int, steps: int, rounds: int
@@ -236,14 +245,8 @@ def joint_against_track(num_envs: int, steps: int, rounds: int
     episodes that end autoreset, as in training. Returns (joint rate, rig rate, cores'
     worth other processes used meanwhile, threads of the joint's last step).
     """
-    joint, track = VectorTimer(JOINT_ENV_ID, num_envs), VectorTimer(ENV_ID, num_envs)
-    with _others_meanwhile() as others:
-        rates = _interleaved({"joint": lambda: joint.rate(steps, MIN_TIMING_S),
-                              "track": lambda: track.rate(steps, MIN_TIMING_S)}, rounds)
-    threads = joint.env.unwrapped.last_step_threads
-    joint.close()
-    track.close()
-    return rates["joint"], rates["track"], others[0], threads
+    return _race(VectorTimer(JOINT_ENV_ID, num_envs), VectorTimer(ENV_ID, num_envs), steps,
+                 rounds)
 
 
 def study_throughput(samples: int, experiment: str, rounds: int
@@ -388,19 +391,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  real-time factor {dt / single['pam']:10.0f} x; other processes used "
           f"{_cores(others[0])} meanwhile")
 
-    pam, cart = VectorTimer(ENV_ID, n), VectorTimer("CartPole-v1", n)
-    with _others_meanwhile() as others:
-        vec = _interleaved({"pam": lambda: pam.rate(args.vec_steps, MIN_TIMING_S),
-                            "cart": lambda: cart.rate(args.vec_steps, MIN_TIMING_S)},
-                           args.rounds)
-    threads = pam.env.unwrapped.last_step_threads
-    pam.close()
-    cart.close()
-    print(f"vector env x{n}  {ENV_ID} {vec['pam'] / 1e6:8.2f} M env-steps/s   "
-          f"CartPole-v1 {vec['cart'] / 1e6:8.2f} M env-steps/s   ratio "
-          f"{vec['pam'] / vec['cart']:5.2f} (target >= 0.5, idle machine)")
-    print(f"  real-time factor {vec['pam'] * dt:10.0f} x (all envs); {threads} thread(s); "
-          f"other processes used {_cores(others[0])} meanwhile")
+    pam, cart, load, threads = _race(VectorTimer(ENV_ID, n), VectorTimer("CartPole-v1", n),
+                                     args.vec_steps, args.rounds)
+    print(f"vector env x{n}  {ENV_ID} {pam / 1e6:8.2f} M env-steps/s   "
+          f"CartPole-v1 {cart / 1e6:8.2f} M env-steps/s   ratio "
+          f"{pam / cart:5.2f} (target >= 0.5, idle machine)")
+    print(f"  real-time factor {pam * dt:10.0f} x (all envs); {threads} thread(s); "
+          f"other processes used {_cores(load)} meanwhile")
 
     joint, track, load, threads = joint_against_track(n, args.vec_steps, args.rounds)
     print(f"joint vector env x{n}  {JOINT_ENV_ID} {joint / 1e6:8.2f} M env-steps/s   "
