@@ -18,8 +18,6 @@ with PAM-Track-v0's vector env; this module holds the joint's parts.
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -49,6 +47,7 @@ from pam_gym.vector_base import (
     check_num_envs,
     first_nonfinite,
     settings_per_env,
+    steps_per_second,
 )
 
 __all__ = ["PAMJointVectorEnv", "throughput"]
@@ -178,14 +177,5 @@ def throughput(num_envs: int = 256, steps: int = 2000, num_threads: int | None =
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps = {steps!r} must be an integer >= 1")
-    env = PAMJointVectorEnv(num_envs, fidelity=fidelity, num_threads=num_threads)
-    env.reset(seed=seed)
-    actions = np.random.default_rng(seed).uniform(-0.2, 0.2, (num_envs, 2))
-    for _ in range(20):
-        env.step(actions)
-    start = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions)
-    seconds = time.perf_counter() - start
-    env.close()
-    return num_envs * steps / seconds if seconds > 0 else math.inf
+    return steps_per_second(PAMJointVectorEnv(num_envs, fidelity=fidelity,
+                                              num_threads=num_threads), steps, seed)

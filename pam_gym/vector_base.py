@@ -41,6 +41,7 @@ __all__ = [
     "check_num_envs",
     "first_nonfinite",
     "settings_per_env",
+    "steps_per_second",
 ]
 
 #: ``render()`` draws the first this many envs.
@@ -99,6 +100,29 @@ def first_nonfinite(values: np.ndarray) -> int:
         if not math.isfinite(values[i]):
             return i
     return -1
+
+
+def steps_per_second(env: VectorEnv, steps: int, seed: int = 0) -> float:
+    """Env-steps per wall second of a vector env, the protocol of
+    :func:`pam_gym.joint_vector_env.throughput`: ``env.reset(seed=seed)``, 20 warm-up
+    steps, then ``steps`` timed steps of one action batch drawn once, uniform in
+    [-0.2, 0.2], from a generator seeded ``seed`` (episodes that end autoreset, as in
+    training). Closes ``env``.
+
+    :param env: a native vector env with a Box action space. :param steps: >= 1.
+    :return: num_envs * steps / wall seconds (inf if no time passed).
+    """
+    env.reset(seed=seed)
+    actions = np.random.default_rng(seed).uniform(
+        -0.2, 0.2, (env.num_envs, *env.single_action_space.shape))
+    for _ in range(20):
+        env.step(actions)
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    seconds = time.perf_counter() - start
+    env.close()
+    return env.num_envs * steps / seconds if seconds > 0 else math.inf
 
 
 class KernelVectorEnv(VectorEnv):
