@@ -1,6 +1,7 @@
 """The classical controllers on PAM-Joint-v0: the differential drive, pismc_joint, pid_joint
 (controllers/joint_drive.py, controllers/joint_position.py), smc_joint's batches
-(controllers/joint_smc.py; its own tests: tests/test_joint_smc.py) and the scoring command."""
+(controllers/joint_smc.py; its own tests: tests/test_joint_smc.py) and the compute-time command
+(controllers/joint_speed.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 
 import pam_gym  # noqa: F401  (registers the envs)
 from pam_gym import controllers
+from pam_gym.controllers import joint_speed
 from pam_gym.controllers.base import NonFiniteCommandError
 from pam_gym.controllers.joint_drive import (
     DRIVE_COLUMNS,
@@ -21,7 +23,6 @@ from pam_gym.controllers.joint_drive import (
     drive_step,
 )
 from pam_gym.controllers.pismc import PISMC
-from pam_gym.eval import joint_score
 from pam_gym.joint import CO_CONTRACTION_PA
 from pam_gym.joint_observation import (
     JOINT_OBS_INDEX,
@@ -260,32 +261,34 @@ def test_gains_lists_the_laws_the_drives_and_the_carrys() -> None:
     assert {f.name for f in dataclasses.fields(DriveGains)} <= set(g)
 
 
-# --- the scoring command ----------------------------------------------------------------
-def test_joint_score_refuses_a_rig_controller_and_an_unknown_name(capsys) -> None:
+# --- the compute-time command ------------------------------------------------------------
+def test_joint_speed_refuses_a_rig_controller_an_unknown_name_and_bad_counts(capsys) -> None:
     with pytest.raises(SystemExit) as err:
-        joint_score.main(["--controller", "pismc", "--no-timing"])
+        joint_speed.main(["--controllers", "pismc", "--steps", "5", "--repeats", "1"])
     assert err.value.code == 2
-    assert "'pismc' cannot act on PAM-Joint-v0" in capsys.readouterr().err
+    assert "controller 'pismc' on PAM-Joint-v0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as err:
-        joint_score.main(["--controller", "nope"])
+        joint_speed.main(["--controllers", "nope"])
     assert err.value.code == 2
     assert "unknown controller(s) nope; valid names:" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        joint_score.main(["--repeats", "0"])
-    assert "--repeats 0 must be >= 1" in capsys.readouterr().err
+    for flag in ("--repeats", "--steps"):
+        with pytest.raises(SystemExit):
+            joint_speed.main([flag, "0"])
+        assert f"{flag} 0 must be >= 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="steps = 20001 must be in"):
+        joint_speed.joint_observations("pid_joint", 20001)
 
 
-def test_score_joint_takes_table_4s_windows_in_degrees_and_mm() -> None:
-    from pam_gym.eval.experiments import EXPERIMENTS
-
-    exp = EXPERIMENTS["poly7_rest"]
-    t = np.arange(0, 25501) * 1e-3
-    e = np.zeros_like(t)
-    e[t < 0.5] = 1.0  # outside every window
-    e[(t > 3.0) & (t < 3.1)] = 0.02  # in the max-error window only
-    e[(t > 12.2) & (t < 12.3)] = -0.01  # in a steady-state window
-    s = joint_score.score_joint("x", exp, t, e, 0.02)
-    assert s.max_error_deg == pytest.approx(np.degrees(0.02))
-    assert s.max_error_mm == pytest.approx(0.4)
-    assert s.ss_error_deg == pytest.approx(np.degrees(0.01))
-    assert s.ss_error_mm == pytest.approx(0.2)
+def test_joint_speed_replays_what_each_controller_saw_and_prints_both_ratios(capsys) -> None:
+    obs, (obs_space, act_space) = joint_speed.joint_observations("pid_joint", 50)
+    assert obs.shape == (50, JOINT_OBS_SIZE) and obs.dtype == np.float32
+    assert obs_space.shape == (JOINT_OBS_SIZE,) and act_space.shape == (2,)
+    assert joint_speed.main(["--controllers", "pismc_joint", "smc_joint", "--steps", "20",
+                             "--repeats", "1"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = {line[:18].strip(): [float(v) for v in line[18:].split()] for line in out[2:]}
+    assert list(rows) == ["pismc (rig)", "smc (rig)", "pid (rig)", "pismc_joint", "smc_joint"]
+    assert rows["smc (rig)"][1] == 1.0 and rows["smc_joint"][2] == 1.0
+    for us, to_rig, to_joint in rows.values():
+        assert us > 0 and to_rig == pytest.approx(us / rows["smc (rig)"][0], rel=0.02)
+        assert to_joint == pytest.approx(us / rows["smc_joint"][0], rel=0.02)
