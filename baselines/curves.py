@@ -111,7 +111,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     runs = args.runs or [POLICIES_DIR / a for a in FAMILY_NAMES
                          if (POLICIES_DIR / a / "evaluations.csv").is_file()]
-    print(plot_curves(runs, args.out))
+    try:
+        print(plot_curves(runs, args.out))
+    except (ValueError, FileNotFoundError) as err:
+        p.error(str(err))  # one line, exit status 2
     return 0
 
 

@@ -96,12 +96,11 @@ def _second_axis(ax, r_m: float | None, deg_of_mm: bool) -> None:
     if r_m is None:
         return
     per_mm = math.degrees(1e-3 / r_m)  # deg per mm of cable
-    if deg_of_mm:
-        ax.secondary_yaxis("right", functions=(lambda v: v * per_mm, lambda v: v / per_mm)
-                           ).set_ylabel("deg")
-    else:
-        ax.secondary_yaxis("right", functions=(lambda v: v / per_mm, lambda v: v * per_mm)
-                           ).set_ylabel("cable $r\\theta$ (mm)")
+    k = per_mm if deg_of_mm else 1.0 / per_mm
+    sec = ax.secondary_yaxis("right", functions=(lambda v: v * k, lambda v: v / k))
+    sec.set_ylabel("deg" if deg_of_mm else "cable $r\\theta$ (mm)")
+    if ax.get_yscale() == "symlog":  # the same scale, its linear part in the other unit
+        sec.set_yscale("symlog", linthresh=ax.yaxis.get_transform().linthresh * k)
 
 
 def plot_experiment(traces: Sequence[Trace | JointTrace], experiment: str | Experiment,
