@@ -4,7 +4,8 @@
 # --out runs/ppo_joint`), and so does `python -m rl_zoo3.train --algo ppo --env
 # PAM-Joint-v0 --gym-packages pam_gym --conf-file baselines/hyperparams/ppo_joint.yml`.
 #
-# The rig's ppo.yml carried over, and why each choice (docs/rl_joint.md):
+# The rig's ppo_integral.yml carried over (without the error integral, which the joint's
+# env does not have), and why each choice (docs/rl_joint.md):
 # - control_hz 100, as the rig's agents: the agent acts every 10 ms and gamma 0.99 looks
 #   ~1 s ahead, the time scale of the chamber pressures (each muscle's own valve and
 #   chamber, the rig's). At evaluation (1 kHz) the policy controller decimates and
@@ -21,22 +22,25 @@
 # - gSDE (resampled every 4 steps): smooth, low-frequency exploration the valves can
 #   follow, instead of white noise the (a - a_prev)^2 reward term punishes.
 # - small nets [64, 64].
-# - n_timesteps: the budget that trains a seed in about 4 min on one core of the shared
-#   2-core machine (docs/rl_joint.md has the wall times of the shipped seeds).
+# - the native vector env with 32 envs x 128 steps, batch 512 and 5 epochs (the rig's
+#   ppo_integral.yml), for 1.6 M env steps: 3.5e5 env steps of ppo.yml's 8 x 512, 10
+#   epochs left the held-out error still falling by a fifth per 50 k steps.
+# - n_timesteps: the rig's PPO seeds' budget; docs/rl_joint.md has the wall times of the
+#   shipped seeds.
 PAM-Joint-v0:
-  n_timesteps: !!float 3.5e5
+  n_timesteps: !!float 1.6e6
   policy: 'MlpPolicy'
-  n_envs: 8
+  n_envs: 32
   env_kwargs:
     reference: random
     fidelity: lab
     control_hz: 100.0
   normalize: true
-  n_steps: 512
-  batch_size: 256
+  n_steps: 128
+  batch_size: 512
   gamma: 0.99
   gae_lambda: 0.95
-  n_epochs: 10
+  n_epochs: 5
   ent_coef: 0.0
   learning_rate: !!float 3e-4
   clip_range: 0.2

@@ -14,13 +14,13 @@
 # - gSDE exploration with log_std_init -3, as the rig's SAC: smooth, state-dependent
 #   noise instead of white noise at 100 Hz.
 # - train_freq 8 / gradient_steps 8 (one gradient step per env step, batched).
-# - learning_starts 5000: half the rig's, for the short budget (five random episodes'
-#   worth of steps before the first update).
+# - learning_starts 10000, as the rig's (ten random episodes' worth of steps before the
+#   first update).
 # - small nets [64, 64].
-# - n_timesteps: the budget that trains a seed in about 4 min on one core of the shared
-#   2-core machine; SAC's cost is its gradient steps, not the env.
+# - n_timesteps 6e4: the rig's SAC seeds' budget (about 4 min a seed on the shared 2-core
+#   machine; SAC's cost is its gradient steps, not the env).
 PAM-Joint-v0:
-  n_timesteps: !!float 2e4
+  n_timesteps: !!float 6e4
   policy: 'MlpPolicy'
   n_envs: 1
   env_kwargs:
@@ -35,6 +35,6 @@ PAM-Joint-v0:
   tau: 0.01
   train_freq: 8
   gradient_steps: 8
-  learning_starts: 5000
+  learning_starts: 10000
   use_sde: true
   policy_kwargs: "dict(log_std_init=-3, net_arch=[64, 64])"
