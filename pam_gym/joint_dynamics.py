@@ -159,6 +159,17 @@ def in_range(theta: float, q: np.ndarray) -> bool:
     return 0.0 <= x1 <= w and 0.0 <= x2 <= w
 
 
+@njit(cache=True, inline="always")
+def range_limit(q: np.ndarray) -> float:
+    """The largest |theta| at which both contractions stay in [0, workspace], rad:
+    min(x0, x_ws - x0) / r (0.794 rad for the default joint); :func:`in_range` holds for
+    every |theta| up to it.
+
+    :param q: packed joint parameters.
+    """
+    return min(q[X_OFFSET], q[X_WORKSPACE] - q[X_OFFSET]) / q[R_PULLEY]
+
+
 def joint_rhs(y: np.ndarray, u1_cmd: float, u2_cmd: float, p: np.ndarray, q: np.ndarray,
               spool_tau_s: float = 0.0) -> np.ndarray:
     """Continuous right-hand side for ``scipy.integrate.solve_ivp`` (the reference solver).

@@ -11,7 +11,9 @@ a test holds it to ``advance_joint`` bit for bit); :func:`_end_step` advances th
 evaluates the reference (:func:`pam_gym.references.evaluate_segment`), reads the encoder
 and both pressure sensors (:func:`pam_gym.sensors.measure`), writes the observation
 (:func:`pam_gym.joint_observation.fill_joint_observation`) and the reward
-(:func:`pam_gym.joint_observation.joint_reward`) and checks the range
+(:func:`pam_gym.joint_observation.joint_reward`, less
+:func:`pam_gym.joint_observation.termination_penalty` on the step that leaves the
+range) and checks the range
 (:func:`pam_gym.joint_dynamics.in_range`). The scalar env's :func:`step_one` runs them
 on one env, :func:`step_batch` on every env of the vector env, serially or spread over
 numba threads (:class:`pam_gym.threads.ThreadPolicy` chooses how many). Every env goes
@@ -81,9 +83,13 @@ from pam_gym.batch_kernel import (  # the status bits: one definition for both t
     thread_share,
 )
 from pam_gym.errors import SimulationError
-from pam_gym.joint_dynamics import in_range, joint_derivative, joint_substeps
+from pam_gym.joint_dynamics import in_range, joint_derivative, joint_substeps, range_limit
 from pam_gym.joint_lab import JointLabConfig
-from pam_gym.joint_observation import fill_joint_observation, joint_reward
+from pam_gym.joint_observation import (
+    fill_joint_observation,
+    joint_reward,
+    termination_penalty,
+)
 from pam_gym.references import evaluate_segment, find_segment, next_segment
 from pam_gym.sensors import measure
 from pam_gym.valve import spool_decay
@@ -488,6 +494,8 @@ def _end_step(sim, p, q, breaks, coefs, sines, noise, obs, a1, a2):
     status = 0
     if not in_range(theta, q):
         status |= TERMINATED
+        rew -= termination_penalty(sim[N_STEPS] - k + 1.0, range_limit(q), sim[W_U],
+                                   sim[W_DU])
     if k >= sim[N_STEPS]:
         status |= TRUNCATED
     i += 1

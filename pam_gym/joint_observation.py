@@ -42,6 +42,16 @@ with the TRUE angle, the clipped actions and the weights ``(w_u, w_du) = (0.01, 
 (:data:`pam_gym.observation.DEFAULT_REWARD_WEIGHTS`). The error scale
 :data:`REWARD_ANGLE_SCALE_RAD` = 0.05 rad is 1 mm of cable at the default pulley: 1 mm
 of error costs 1 per step, as on the linear rig.
+
+Termination. The step on which the joint leaves its range (either contraction outside
+[0, workspace]) also subtracts :func:`termination_penalty`: every step from this one to
+the episode's end at the lowest reward an in-range step can have,
+2 theta_lim / 0.05 rad + 2 w_u + 8 w_du, with theta_lim = min(x0, x_ws - x0) / r the
+range's half-width (:func:`pam_gym.joint_dynamics.range_limit`; |theta - theta_D| <
+2 theta_lim while both are in range, a1^2 + a2^2 <= 2, each (a - a_prev)^2 <= 4).
+Without it every reward is negative, so leaving the range early would end the costs and
+an agent would learn to terminate. With it, an episode that terminates returns less than
+it would have by staying in range to its end, whatever it did there.
 """
 
 from __future__ import annotations
@@ -78,6 +88,7 @@ __all__ = [
     "decode_joint",
     "fill_joint_observation",
     "joint_reward",
+    "termination_penalty",
 ]
 
 #: The pulley radius through which PAM-Track-v0's length scales become angle scales, m
@@ -209,3 +220,16 @@ def joint_reward(theta, theta_ref, a1, a2, a1_prev, a2_prev, w_u, w_du):
     d2 = a2 - a2_prev
     return (-abs(theta - theta_ref) / REWARD_ANGLE_SCALE_RAD - w_u * (a1 * a1 + a2 * a2)
             - w_du * (d1 * d1 + d2 * d2))
+
+
+@njit(cache=True, inline="always")
+def termination_penalty(steps_left, range_limit_rad, w_u, w_du):
+    """What the terminating step's reward also subtracts (module docs), dimensionless:
+    ``steps_left * (2 range_limit_rad / REWARD_ANGLE_SCALE_RAD + 2 w_u + 8 w_du)``.
+
+    :param steps_left: the terminating step and the steps after it (the episode's length
+        minus the steps taken before it). :param range_limit_rad: theta_lim, rad.
+    :param w_u, w_du: the reward's weights.
+    """
+    return steps_left * (2.0 * range_limit_rad / REWARD_ANGLE_SCALE_RAD + 2.0 * w_u
+                         + 8.0 * w_du)

@@ -164,6 +164,30 @@ def test_driving_the_link_out_of_the_contraction_range_terminates():
         env.step(np.zeros(2))
 
 
+def test_the_step_that_leaves_the_range_pays_every_step_left_at_the_worst_error():
+    env = PAMJointEnv(reference="sine_1hz", fidelity="ideal")
+    env.reset(seed=0)
+    rewards = []
+    for _ in range(2000):
+        _, r, term, _, info = env.step(np.array([1.0, -1.0]))
+        rewards.append(r)
+        if term:
+            break
+    assert term
+    steps_left = 6000 - len(rewards) + 1  # sine_1hz: 6 s at 1 kHz; this step and after
+    joint = JointParams()
+    limit = min(joint.x0, joint.workspace_m - joint.x0) / joint.r
+    assert limit == pytest.approx(0.794, abs=1e-3)  # docs/joint.md
+    worst = 2.0 * limit / REWARD_ANGLE_SCALE_RAD + 0.01 * 2.0 + 0.05 * 8.0
+    base = (-abs(info["theta"] - info["theta_ref"]) / REWARD_ANGLE_SCALE_RAD
+            - 0.01 * 2.0)  # full actions, held since the first step: no chatter term
+    assert rewards[-1] == pytest.approx(base - steps_left * worst, rel=1e-12)
+    assert min(rewards[:-1]) > -worst  # no penalty before: an in-range step costs less
+    # staying in range from this step to the end would have returned more than -worst a
+    # step, whatever the actions: terminating is never the better choice
+    assert rewards[-1] < -steps_left * worst
+
+
 def test_step_before_reset_raises_reset_needed():
     with pytest.raises(ResetNeeded):
         PAMJointEnv().step(np.zeros(2))

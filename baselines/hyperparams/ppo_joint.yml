@@ -22,9 +22,8 @@
 # - gSDE (resampled every 4 steps): smooth, low-frequency exploration the valves can
 #   follow, instead of white noise the (a - a_prev)^2 reward term punishes.
 # - small nets [64, 64].
-# - the native vector env with 32 envs x 128 steps, batch 512 and 5 epochs (the rig's
-#   ppo_integral.yml), for 1.6 M env steps: 3.5e5 env steps of ppo.yml's 8 x 512, 10
-#   epochs left the held-out error still falling by a fifth per 50 k steps.
+# - the native vector env with 32 envs x 128 steps, batch 512 and 5 epochs, for 1.6 M
+#   env steps: the settings of the rig's shipped PPO seeds (ppo_integral.yml).
 # - n_timesteps: the rig's PPO seeds' budget; docs/rl_joint.md has the wall times of the
 #   shipped seeds.
 PAM-Joint-v0:
