@@ -272,3 +272,20 @@ def test_the_joint_families_record_their_env_and_config():
         assert fam.env_id == "PAM-Joint-v0" and fam.is_joint and fam.algo == algo
         assert load_config(algo, HYPERPARAMS_DIR / fam.config).env_id == "PAM-Joint-v0"
     assert all(f.env_id == "PAM-Track-v0" for f in FAMILIES.values() if not f.is_joint)
+
+
+def test_pam_eval_scores_a_shipped_joint_agent_in_mm_and_degrees(shipped_tiny, tmp_path,
+                                                                  capsys):
+    from pam_gym.eval import cli
+
+    out = tmp_path / "eval"
+    assert cli.main(["--env", "PAM-Joint-v0", "--controller", "ppo", "pid", "--experiments",
+                     "step", "--out", str(out), "--no-plots", "--no-progress"]) == 0
+    frame = pd.read_csv(out / "results.csv")
+    assert sorted(set(frame["controller"])) == ["pid_joint", "ppo_joint@3"]
+    row = frame[frame["controller"] == "ppo_joint@3"].iloc[0]
+    assert row["status"] == "ok"
+    # the same steady-state error in mm of cable at the 20 mm pulley and in degrees
+    assert row["ss_error_deg"] == pytest.approx(row["ss_error_mm"] * 180.0 / (20.0 * math.pi),
+                                                rel=1e-9)
+    assert "ppo_joint@3" in capsys.readouterr().out
