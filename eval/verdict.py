@@ -101,7 +101,8 @@ STEP_FIGURES = ("overshoot_mm", "settling_time_s", "ss_error_mm")
 
 
 def agent_rows(root: Path | None = None) -> tuple[Row, ...]:
-    """One agent row per policy family with an agent shipped, in the families' order.
+    """One agent row per PAM-Track-v0 policy family with an agent shipped, in the
+    families' order (the joint's families act on another env and have no row).
 
     A family counts as shipped when ``<root>/<family>/`` holds seed folders
     (:func:`pam_gym.baselines.files.shipped_seeds`) or its one agent's ``model.zip``;
@@ -110,15 +111,16 @@ def agent_rows(root: Path | None = None) -> tuple[Row, ...]:
     :param root: the policies folder (default :data:`pam_gym.baselines.POLICIES_DIR`,
         read when called).
     """
-    from pam_gym.baselines.families import FAMILY_NAMES
+    from pam_gym.baselines.families import families_of_env
     from pam_gym.baselines.files import FINAL_MODEL, shipped_seeds
+    from pam_gym.registration import ENV_ID
 
     if root is None:
         from pam_gym import baselines
 
         root = baselines.POLICIES_DIR
     root = Path(root)
-    return tuple(Row(name, name, agent=True) for name in FAMILY_NAMES
+    return tuple(Row(name, name, agent=True) for name in families_of_env(ENV_ID)
                  if shipped_seeds(name, root) or (root / name / FINAL_MODEL).is_file())
 
 

@@ -50,7 +50,7 @@ def test_a_tier_without_shipped_gains_is_refused_naming_the_file() -> None:
         verdict.run_verdict(1, rows=CLASSICAL, tiers=[tier], experiments=["step"])
 
 
-def test_agent_rows_are_the_shipped_families_in_the_families_order(tmp_path) -> None:
+def test_agent_rows_are_the_shipped_rig_families_in_the_families_order(tmp_path) -> None:
     from pam_gym.baselines.families import FAMILY_NAMES
 
     first, second, third = FAMILY_NAMES[:3]
@@ -59,6 +59,8 @@ def test_agent_rows_are_the_shipped_families_in_the_families_order(tmp_path) -> 
     (tmp_path / first).mkdir()
     (tmp_path / first / "model.zip").write_bytes(b"")  # one agent, no seeds
     (tmp_path / second / "seed_0").mkdir(parents=True)  # a seed folder without a model
+    (tmp_path / "ppo_joint" / "seed_0").mkdir(parents=True)  # a PAM-Joint-v0 family
+    (tmp_path / "ppo_joint" / "seed_0" / "model.zip").write_bytes(b"")
     rows = verdict.agent_rows(tmp_path)
     assert rows == (verdict.Row(first, first, agent=True), verdict.Row(third, third, agent=True))
     assert verdict.default_rows(tmp_path) == verdict.CLASSICAL_ROWS + rows
