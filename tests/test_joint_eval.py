@@ -199,3 +199,17 @@ def test_a_joint_study_and_sweep_write_their_folders_and_resume(tmp_path, capsys
     assert cases["r"].tolist() == [JointParams().r] * 2
     assert (sw / "sweep_m.png").exists()
     assert "Sweep of m" in (sw / "report.md").read_text()
+
+
+def test_a_joint_study_on_a_local_ray_gives_the_local_numbers(tmp_path, capsys) -> None:
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'ray[default]')")
+    common = ["--env", JOINT, "--controller", "pid", "--robustness", "2", "--experiments",
+              "step", "--workers", "1"]
+    frames = []
+    for executor in ("local", "ray"):
+        out = tmp_path / executor
+        code, _, err = _exit([*common, "--executor", executor, "--out", str(out)], capsys)
+        assert code == 0, err
+        frames.append(pd.read_csv(out / "cases.csv").drop(columns="wall_s"))
+    assert len(frames[0]) == 3
+    pd.testing.assert_frame_equal(frames[0], frames[1])
