@@ -88,7 +88,10 @@ nav:
   - The model: model.md
   - "Calibration (pam-calibrate)": calibration.md
   - "PAM-Track-v0": env.md
-  - "The antagonistic joint": joint.md
+  - "The antagonistic joint":
+      - "The plant and the env": joint.md
+      - "Evaluating on the joint": joint_evaluation.md
+      - "RL on the joint": rl_joint.md
   - Controllers: controllers.md
   - "Evaluation (pam-eval)": evaluation.md
   - Robustness: robustness.md
@@ -114,6 +117,13 @@ nav:
       - "Robustness, rig tier: tuned": robustness_rig/report.md
       - "Robustness, rig tier: the agents": robustness_rig_agents/report.md
       - "Robustness, rig tier: SAC and TD3 trained on it": robustness_rig_offpolicy/report.md
+      - "The joint: pam-eval, five controllers": joint_results/report.md
+      - "The joint: over training seeds": joint_results/aggregate.md
+      - "The joint: 200 sampled joints": joint_robustness/report.md
+      - "The joint: the agents over 50 joints": joint_robustness_agents/report.md
+      - "The joint: sweep of the payload": joint_sweep_m/report.md
+      - "The joint: sweep of the pulley": joint_sweep_r/report.md
+      - "The joint: sweep of the co-contraction": joint_sweep_co_contraction/report.md
   - API reference:
       - pam_gym: reference/pam_gym.md
       - pam_gym.controllers: reference/controllers.md
