@@ -157,7 +157,64 @@ def _float_obs(obs: Any, owner: str) -> np.ndarray:
     return arr
 
 
-class JointPositionController:
+class JointActs:
+    """The entry points every joint controller shares, around the batch step a subclass
+    provides: ``_act`` ((n, 11) float observations -> (n, 2) float32 actions) after its
+    ``reset_batch(n, dt_s=..., observation_space=..., action_space=..., u_max_v=...)``,
+    which sets ``n`` and ``dt_s``. :meth:`reset` is ``reset_batch(1, ...)``, :meth:`act`
+    is ``act_batch(obs[None])[0]``; both check the observations' dtype and shape.
+    """
+
+    name: str
+    n: int
+    dt_s: float | None
+
+    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
+              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
+        """Clear all state for one joint: ``reset_batch(1, ...)``."""
+        self.reset_batch(1, dt_s=dt_s, observation_space=observation_space,
+                         action_space=action_space, u_max_v=u_max_v)
+
+    def act_batch(self, obs: np.ndarray) -> NDArray[np.float32]:
+        """The actions of all ``n`` joints: (n, 11) observations in, (n, 2) float32 out.
+
+        :raises RuntimeError: before :meth:`reset_batch`. :raises TypeError: a non-float
+            batch. :raises ValueError: another shape or row count.
+        :raises NonFiniteCommandError: a joint's command is not finite (``actions``
+            (n, 2), NaN at the failing joints).
+        """
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
+                               "act_batch()")
+        arr = _float_obs(obs, self.name)
+        if arr.ndim != 2 or arr.shape[1] != JOINT_OBS_SIZE or arr.shape[0] != self.n:
+            raise ValueError(f"{self.name}: act_batch takes a batch of shape ({self.n}, "
+                             f"{JOINT_OBS_SIZE}) (n = {self.n} from reset_batch), got "
+                             f"shape {arr.shape}")
+        return self._act(arr)
+
+    def act(self, obs: np.ndarray) -> NDArray[np.float32]:
+        """The action for one observation (float32, shape (2,)): ``act_batch(obs[None])[0]``.
+
+        :raises RuntimeError: before :meth:`reset`, or after a ``reset_batch`` of n > 1.
+        """
+        if self.dt_s is None:
+            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
+        if self.n != 1:
+            raise RuntimeError(f"{self.name} was reset for n = {self.n} joints: use "
+                               "act_batch(obs) with one row per joint, or reset(...) for one")
+        arr = _float_obs(obs, self.name)
+        if arr.shape != (JOINT_OBS_SIZE,):
+            raise ValueError(f"{self.name}: one observation of shape ({JOINT_OBS_SIZE},) "
+                             f"expected, got {arr.shape}; for a batch use reset_batch(n, "
+                             "...) and act_batch(obs)")
+        return self._act(arr[None])[0]
+
+    def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
+        raise NotImplementedError  # the subclass's batch step
+
+
+class JointPositionController(JointActs):
     """A position law of the linear rig on the joint through the differential drive
     (module docstring).
 
@@ -242,47 +299,6 @@ class JointPositionController:
         self._track = np.zeros((n, OBS_SIZE))
         self._law_out = np.zeros((n, 1), np.float32)
         self._stepped = False
-
-    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
-              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
-        """Clear all state for one joint: ``reset_batch(1, ...)``."""
-        self.reset_batch(1, dt_s=dt_s, observation_space=observation_space,
-                         action_space=action_space, u_max_v=u_max_v)
-
-    def act_batch(self, obs: np.ndarray) -> NDArray[np.float32]:
-        """The actions of all ``n`` joints: (n, 11) observations in, (n, 2) float32 out.
-
-        :raises RuntimeError: before :meth:`reset_batch`. :raises TypeError: a non-float
-            batch. :raises ValueError: another shape or row count.
-        :raises NonFiniteCommandError: a joint's command is not finite (``actions``
-            (n, 2), NaN at the failing joints).
-        """
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
-                               "act_batch()")
-        arr = _float_obs(obs, self.name)
-        if arr.ndim != 2 or arr.shape[1] != JOINT_OBS_SIZE or arr.shape[0] != self.n:
-            raise ValueError(f"{self.name}: act_batch takes a batch of shape ({self.n}, "
-                             f"{JOINT_OBS_SIZE}) (n = {self.n} from reset_batch), got "
-                             f"shape {arr.shape}")
-        return self._act(arr)
-
-    def act(self, obs: np.ndarray) -> NDArray[np.float32]:
-        """The action for one observation (float32, shape (2,)): ``act_batch(obs[None])[0]``.
-
-        :raises RuntimeError: before :meth:`reset`, or after a ``reset_batch`` of n > 1.
-        """
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        if self.n != 1:
-            raise RuntimeError(f"{self.name} was reset for n = {self.n} joints: use "
-                               "act_batch(obs) with one row per joint, or reset(...) for one")
-        arr = _float_obs(obs, self.name)
-        if arr.shape != (JOINT_OBS_SIZE,):
-            raise ValueError(f"{self.name}: one observation of shape ({JOINT_OBS_SIZE},) "
-                             f"expected, got {arr.shape}; for a batch use reset_batch(n, "
-                             "...) and act_batch(obs)")
-        return self._act(arr[None])[0]
 
     def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
         out = np.empty((obs.shape[0], 2), np.float32)

@@ -133,13 +133,12 @@ from pam_gym.controllers.joint_drive import (
     drive_constants,
     drive_step,
 )
-from pam_gym.controllers.joint_position import _check_joint_spaces, _float_obs
+from pam_gym.controllers.joint_position import JointActs, _check_joint_spaces
 from pam_gym.controllers.smc import JUMP_M, _fma
 from pam_gym.joint import JointParams, holding_pressures, resolve_joint_params
 from pam_gym.joint_dynamics import advance_joint, contractions, joint_derivative, joint_substeps
 from pam_gym.joint_observation import (
     JOINT_OBS_SCALES,
-    JOINT_OBS_SIZE,
     OBS_ALPHA_REF,
     OBS_JERK_REF,
     OBS_OMEGA_REF,
@@ -503,7 +502,7 @@ class JointSMCGains:
             "(math.inf: none)")
 
 
-class JointSMC:
+class JointSMC(JointActs):
     """The integral SMC on the joint's own third-order model, through the differential
     drive (module docstring), for one joint or a batch.
 
@@ -602,12 +601,6 @@ class JointSMC:
         self._u_law = np.zeros(n)
         self._stepped = False
 
-    def reset(self, *, dt_s: float, observation_space: gym.spaces.Box,
-              action_space: gym.spaces.Box, u_max_v: float = 2.5) -> None:
-        """Clear all state for one joint: ``reset_batch(1, ...)``."""
-        self.reset_batch(1, dt_s=dt_s, observation_space=observation_space,
-                         action_space=action_space, u_max_v=u_max_v)
-
     def _constants(self) -> np.ndarray:
         g, dt, lam, o = self.law_gains, self.dt_s, self.law_gains.lam, self._obs
         assert dt is not None and o is not None
@@ -616,41 +609,6 @@ class JointSMC:
             g.k_switch, g.phi, float(g.reinit_on_jump), spool_decay(dt, g.valve_bandwidth_hz),
             o.h, float(o.n_sub), o.spool_half, self.u_max_v,
         ])
-
-    def act_batch(self, obs: np.ndarray) -> NDArray[np.float32]:
-        """The actions of all ``n`` joints: (n, 11) observations in, (n, 2) float32 out.
-
-        :raises RuntimeError: before :meth:`reset_batch`. :raises TypeError: a non-float
-            batch. :raises ValueError: another shape or row count.
-        :raises NonFiniteCommandError: a joint's command is not finite (``actions``
-            (n, 2), NaN at the failing joints).
-        """
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset_batch(n, dt_s=..., ...) before "
-                               "act_batch()")
-        arr = _float_obs(obs, self.name)
-        if arr.ndim != 2 or arr.shape[1] != JOINT_OBS_SIZE or arr.shape[0] != self.n:
-            raise ValueError(f"{self.name}: act_batch takes a batch of shape ({self.n}, "
-                             f"{JOINT_OBS_SIZE}) (n = {self.n} from reset_batch), got "
-                             f"shape {arr.shape}")
-        return self._act(arr)
-
-    def act(self, obs: np.ndarray) -> NDArray[np.float32]:
-        """The action for one observation (float32, shape (2,)): ``act_batch(obs[None])[0]``.
-
-        :raises RuntimeError: before :meth:`reset`, or after a ``reset_batch`` of n > 1.
-        """
-        if self.dt_s is None:
-            raise RuntimeError(f"{self.name}: call reset(dt_s=..., ...) before act()")
-        if self.n != 1:
-            raise RuntimeError(f"{self.name} was reset for n = {self.n} joints: use "
-                               "act_batch(obs) with one row per joint, or reset(...) for one")
-        arr = _float_obs(obs, self.name)
-        if arr.shape != (JOINT_OBS_SIZE,):
-            raise ValueError(f"{self.name}: one observation of shape ({JOINT_OBS_SIZE},) "
-                             f"expected, got {arr.shape}; for a batch use reset_batch(n, "
-                             "...) and act_batch(obs)")
-        return self._act(arr[None])[0]
 
     def _act(self, obs: np.ndarray) -> NDArray[np.float32]:
         out = np.empty((obs.shape[0], 2), np.float32)
