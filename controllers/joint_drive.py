@@ -1,7 +1,7 @@
 """The joint's differential drive: one position command onto PAM-Joint-v0's two valves.
 
 Every position law on the joint (:mod:`pam_gym.controllers.joint_position`) drives the
-pair the standard way (issue 13): its command ``u`` (V) is applied differentially and a
+pair the standard way: its command ``u`` (V) is applied differentially and a
 pressure-sum loop sets the common command ``u_c`` (V) that holds the co-contraction:
 
 .. math::

@@ -4,7 +4,7 @@ The law is the existing one (:class:`pam_gym.controllers.pismc.PISMC`,
 :class:`pam_gym.controllers.pid.PID`), reused, not copied: its compiled kernel runs on
 a PAM-Track-v0 observation made from the joint's, with every angle carried to the cable
 length at the pulley, ``x = r theta`` (and ``r omega``, ``r alpha``, ``r jerk``), so
-the paper's gains in mm keep their meaning ("units carried through r", issue 13). Its
+the paper's gains in mm keep their meaning ("units carried through r"). Its
 command ``u`` (V) then goes to the differential drive
 (:mod:`pam_gym.controllers.joint_drive`): ``u1 = u_c + u``, ``u2 = u_c - u``, with
 ``u_c`` from the pressure-sum loop. The sign carries over: the rig's ``u > 0`` contracts

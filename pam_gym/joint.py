@@ -1,4 +1,4 @@
-"""The antagonistic joint's parameters and statics (PAM-Joint-v0, issue 13; docs/joint.md).
+"""The antagonistic joint's parameters and statics (PAM-Joint-v0; docs/joint.md).
 
 Two muscles of one :class:`pam_gym.params.PAMParams` preset (``reconstructed`` by
 default), without the linear rig's payload M and spring k, pull on a cable over a pulley

@@ -10,7 +10,7 @@ applied to its polynomial coefficients and sine amplitudes, so that its derivati
 exact.
 
 - The paper's five experiments (:data:`pam_gym.references.PAPER_REFERENCE_IDS`, the same
-  ids) map with c = x0 = 15.88 mm and g = 1 / r (issue 13): muscle 1's contraction
+  ids) map with c = x0 = 15.88 mm and g = 1 / r: muscle 1's contraction
   x1 = x0 + r theta follows the paper's trajectory, and theta_D spans +-12.7 mm / r =
   +-0.635 rad at the default pulley (:func:`paper_joint_reference`).
 - A random reference is drawn by :func:`pam_gym.references.random_reference` (the same
