@@ -46,6 +46,7 @@ from pam_gym.joint_dynamics import (
     joint_mechanical_rate,
     joint_rhs,
     joint_substeps,
+    range_limit,
     valve_rate_bound,
 )
 from pam_gym.muscle import force_area, force_area_slope, volume
@@ -387,7 +388,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  weight m g l = {joint.m * GRAVITY_M_S2 * joint.l:.4g} N m; J / r^2 = "
           f"{joint.J / joint.r**2:.3g} kg at the cable")
     print(f"  in range (both contractions in [0, workspace]) while |theta| <= "
-          f"{min(joint.x0, joint.workspace_m - joint.x0) / joint.r:.4g} rad")
+          f"{range_limit(q):.4g} rad")
     print(f"  fastest mode bounds: mechanical {joint_mechanical_rate(p, q):.4g} 1/s, valves "
           f"{valve_rate_bound(p):.4g} 1/s (the linear rig's: {fastest_rate(p):.4g} 1/s): "
           f"{n_sub} RK4 sub-steps of {h * 1e3:.4g} ms per 1 ms sample")
